@@ -1,0 +1,44 @@
+# The two entry points: `make demo` and `make test`. Both set up .venv on first use.
+PY      ?= python3
+VENV    := .venv
+BIN     := $(VENV)/bin
+STAMP   := $(VENV)/.installed
+APT_PKGS := libegl1 libgl1-mesa-dri libopengl0 xvfb xauth iproute2
+DURATION ?= 10
+
+.PHONY: demo test lint pytest bench venv system-deps clean
+
+demo: $(STAMP)
+	$(BIN)/demo --duration $(DURATION)
+
+test: $(STAMP)
+	$(BIN)/ruff check .
+	$(BIN)/python -m pytest -q test
+
+venv: $(STAMP)
+
+$(STAMP): requirements-jazzy.txt requirements-dev.txt setup.py setup.cfg package.xml
+	@$(MAKE) --no-print-directory system-deps
+	test -x $(BIN)/python || $(PY) -m venv $(VENV)
+	$(BIN)/pip install -q --upgrade pip
+	$(BIN)/pip install -q -r requirements-dev.txt
+	$(BIN)/pip install -q -e .
+	touch $(STAMP)
+
+# Headless GL, Xvfb for the window test and iproute2 for the multi-host test.
+system-deps:
+	@missing=$$(for p in $(APT_PKGS); do dpkg -s $$p >/dev/null 2>&1 || echo $$p; done); \
+	if [ -z "$$missing" ]; then exit 0; fi; \
+	if [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null; then \
+		echo "installing system packages: $$missing"; \
+		apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq $$missing; \
+	else \
+		echo "missing system packages: $$missing"; \
+		echo "install them with: sudo apt-get install $$missing"; \
+	fi
+
+bench: $(STAMP)
+	$(BIN)/python -m particle_sim.bench
+
+clean:
+	rm -rf $(VENV) build install log out

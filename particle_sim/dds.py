@@ -1,0 +1,54 @@
+"""The package's Fast DDS profile: shared memory with large segments, so 8 MB frames pass.
+
+Every executable calls :func:`apply_fastdds_profile` before ``rclpy.init`` so that the
+participant it creates reads the profile. A profile the user already set is left alone.
+"""
+
+import os
+
+# Fast DDS 2.x (Jazzy) reads the first name; 3.x (Kilted) reads the second.
+PROFILE_ENV_VARS = ('FASTRTPS_DEFAULT_PROFILES_FILE', 'FASTDDS_DEFAULT_PROFILES_FILE')
+PROFILE_NAME = 'fastdds_profile.xml'
+
+
+def share_dir():
+    """The installed ``share/particle_sim`` folder, or the source tree's root when not installed.
+
+    Both hold ``config/``, so ``os.path.join(share_dir(), 'config', ...)`` works either way.
+    """
+    here = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    if os.path.isfile(os.path.join(here, 'package.xml')):
+        return here  # editable install or source checkout
+    try:
+        from ament_index_python.packages import get_package_share_directory
+
+        return get_package_share_directory('particle_sim')
+    except Exception:  # noqa: BLE001 - any lookup failure means "not installed"
+        return here
+
+
+def config_path(*parts):
+    """Path of a file under the package's ``config/`` folder."""
+    return os.path.join(share_dir(), 'config', *parts)
+
+
+def profile_path():
+    """Path of the shipped Fast DDS XML profile."""
+    return config_path(PROFILE_NAME)
+
+
+def apply_fastdds_profile(environ=None):
+    """Point the Fast DDS profile variables at the shipped file, unless one is already set.
+
+    Returns the profile path in effect, or None when the user's own setting was kept.
+    Works on ``os.environ`` by default, or on a dict (for child-process environments).
+    """
+    env = os.environ if environ is None else environ
+    if any(env.get(name) for name in PROFILE_ENV_VARS):
+        return None
+    path = profile_path()
+    if not os.path.isfile(path):
+        return None
+    for name in PROFILE_ENV_VARS:
+        env[name] = path
+    return path

@@ -1,0 +1,164 @@
+"""Declarative ROS parameters: one table of :class:`Spec` per node, checked in one place.
+
+Each node lists its parameters as ``Spec`` rows. :func:`declare` turns them into
+``ParameterDescriptor``\\ s (description, range with ``step=0.0`` for floats, ``read_only``),
+and :func:`install` adds the on-set callback that validates a whole batch before anything is
+applied, so an atomic set (for example obstacle centres plus radii) is judged as one.
+"""
+
+import math
+from dataclasses import dataclass
+from typing import Any, Callable, Dict, Optional, Sequence
+
+from rcl_interfaces.msg import (
+    FloatingPointRange,
+    IntegerRange,
+    ParameterDescriptor,
+    ParameterType,
+    SetParametersResult,
+)
+from rclpy.parameter import Parameter
+
+_TYPES = {
+    bool: ParameterType.PARAMETER_BOOL,
+    int: ParameterType.PARAMETER_INTEGER,
+    float: ParameterType.PARAMETER_DOUBLE,
+    str: ParameterType.PARAMETER_STRING,
+    'double[]': ParameterType.PARAMETER_DOUBLE_ARRAY,
+    'string[]': ParameterType.PARAMETER_STRING_ARRAY,
+}
+
+
+@dataclass(frozen=True)
+class Spec:
+    """One parameter: name, default, meaning, and the limits the on-set callback enforces.
+
+    ``kind`` is ``bool``, ``int``, ``float``, ``str``, ``'double[]'`` or ``'string[]'``.
+    ``lo``/``hi`` bound a number (or every element of a double array), ``length`` fixes an
+    array's length, ``choices`` lists the allowed strings, ``positive`` excludes zero.
+    """
+
+    name: str
+    kind: Any
+    default: Any
+    description: str
+    lo: Optional[float] = None
+    hi: Optional[float] = None
+    positive: bool = False
+    length: Optional[int] = None
+    choices: Optional[Sequence[str]] = None
+    read_only: bool = False
+    units: str = ''
+
+    def descriptor(self):
+        """The ``ParameterDescriptor`` that ``ros2 param describe`` shows."""
+        text = self.description + (f' [{self.units}]' if self.units else '')
+        if self.choices:
+            text += ' One of: ' + ', '.join(self.choices) + '.'
+        d = ParameterDescriptor(
+            name=self.name, type=_TYPES[self.kind], description=text, read_only=self.read_only
+        )
+        if self.kind is float and self.lo is not None and self.hi is not None:
+            d.floating_point_range = [
+                FloatingPointRange(from_value=float(self.lo), to_value=float(self.hi), step=0.0)
+            ]
+        elif self.kind is int and self.lo is not None and self.hi is not None:
+            d.integer_range = [
+                IntegerRange(from_value=int(self.lo), to_value=int(self.hi), step=1)
+            ]
+        return d
+
+    def check(self, value):
+        """Return None when ``value`` is acceptable, else the reason it is not."""
+        name = self.name
+        if self.kind in (float, 'double[]'):
+            values = [value] if self.kind is float else list(value)
+            if self.length is not None and len(values) != self.length:
+                return f'{name} must have exactly {self.length} values, got {len(values)}'
+            for x in values:
+                if not math.isfinite(x):
+                    return f'{name} must be finite, got {x}'
+                if self.positive and x <= 0:
+                    return f'{name} must be > 0, got {x}'
+                if self.lo is not None and x < self.lo:
+                    return f'{name} must be >= {self.lo}, got {x}'
+                if self.hi is not None and x > self.hi:
+                    return f'{name} must be <= {self.hi}, got {x}'
+        elif self.kind is int:
+            if self.positive and value <= 0:
+                return f'{name} must be > 0, got {value}'
+            if self.lo is not None and value < self.lo:
+                return f'{name} must be >= {int(self.lo)}, got {value}'
+            if self.hi is not None and value > self.hi:
+                return f'{name} must be <= {int(self.hi)}, got {value}'
+        elif self.kind is str and self.choices and value not in self.choices:
+            return f"{name} must be one of {', '.join(self.choices)}, got '{value}'"
+        return None
+
+
+def declare(node, specs: Sequence[Spec]) -> Dict[str, Any]:
+    """Declare every spec on ``node``; return the current values (overrides applied)."""
+    values = {}
+    for s in specs:
+        if isinstance(s.default, (list, tuple)) and not s.default:
+            # An empty list would be typed BYTE_ARRAY: declare the type, then set it empty.
+            ptype = Parameter.Type(_TYPES[s.kind])
+            p = node.declare_parameter(s.name, ptype, s.descriptor())
+            if p.type_ == Parameter.Type.NOT_SET:
+                node.set_parameters([Parameter(s.name, ptype, [])])
+                p = node.get_parameter(s.name)
+        else:
+            p = node.declare_parameter(s.name, s.default, s.descriptor())
+        values[s.name] = list(p.value) if isinstance(p.value, (list, tuple)) else p.value
+    return values
+
+
+def install(
+    node,
+    specs: Sequence[Spec],
+    values: Dict[str, Any],
+    cross_check: Optional[Callable[[Dict[str, Any]], Optional[str]]] = None,
+    apply: Optional[Callable[[Dict[str, Any], Dict[str, Any]], Optional[str]]] = None,
+):
+    """Validate every parameter batch, then hand it to ``apply``.
+
+    ``values`` is the node's live dict of current values; it is updated only when the whole
+    batch passes. ``cross_check(candidate)`` judges rules between parameters on the merged
+    candidate dict. ``apply(candidate, changed)`` may still refuse by returning a reason.
+    Returns the callback (already registered), so tests can call it directly.
+    """
+    by_name = {s.name: s for s in specs}
+
+    def on_set(params):
+        candidate = dict(values)
+        changed = {}
+        for p in params:
+            spec = by_name.get(p.name)
+            if spec is None:
+                continue  # declared elsewhere (use_sim_time and the like)
+            reason = spec.check(p.value)
+            if reason:
+                return SetParametersResult(successful=False, reason=reason)
+            candidate[p.name] = p.value
+            changed[p.name] = p.value
+        if cross_check is not None:
+            reason = cross_check(candidate)
+            if reason:
+                return SetParametersResult(successful=False, reason=reason)
+        if apply is not None and changed:
+            reason = apply(candidate, changed)
+            if reason:
+                return SetParametersResult(successful=False, reason=reason)
+        values.update(changed)
+        return SetParametersResult(successful=True)
+
+    # Validate the launch-time overrides too, so a bad --params-file fails loudly.
+    reason = None
+    for s in specs:
+        reason = reason or s.check(values[s.name])
+    if reason is None and cross_check is not None:
+        reason = cross_check(values)
+    if reason:
+        raise ValueError(f'bad parameter at start-up: {reason}')
+    node.add_on_set_parameters_callback(on_set)
+    return on_set

@@ -1,0 +1,138 @@
+"""Shared fixtures: a private ROS domain per test, node processes, waiting without sleeping.
+
+Every test that talks DDS gets its own ``ROS_DOMAIN_ID`` (and a localhost discovery range), so
+tests never hear each other or another run on the machine.
+"""
+
+import itertools
+import os
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+
+import pytest
+
+REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+BIN = os.path.dirname(sys.executable)
+_counter = itertools.count()
+
+
+def _next_domain():
+    # Spread runs over 1..200 by pid so two suites on one machine rarely meet.
+    return 1 + (os.getpid() * 7 + next(_counter)) % 200
+
+
+def wait_for(predicate, timeout=10.0, interval=0.02, what='condition'):
+    """Poll ``predicate()`` until it is truthy; return its value or fail naming ``what``."""
+    deadline = time.monotonic() + timeout
+    while True:
+        value = predicate()
+        if value:
+            return value
+        if time.monotonic() > deadline:
+            pytest.fail(f'timed out after {timeout} s waiting for {what}')
+        time.sleep(interval)
+
+
+@pytest.fixture
+def ros_domain(monkeypatch):
+    """A fresh domain id, also exported to this process's environment for child processes."""
+    domain = _next_domain()
+    monkeypatch.setenv('ROS_DOMAIN_ID', str(domain))
+    monkeypatch.setenv('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    return domain
+
+
+class RosHarness:
+    """An rclpy context in the test's domain, with node processes it cleans up."""
+
+    def __init__(self, domain):
+        import rclpy
+        from rclpy.context import Context
+        from rclpy.executors import SingleThreadedExecutor
+
+        from particle_sim.dds import apply_fastdds_profile
+
+        apply_fastdds_profile()
+        self.domain = domain
+        self.context = Context()
+        rclpy.init(context=self.context, domain_id=domain)
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.node = rclpy.create_node(f'test_harness_{os.getpid()}', context=self.context)
+        self.executor.add_node(self.node)
+        self.procs = []
+
+    def env(self, **extra):
+        env = dict(os.environ)
+        env['ROS_DOMAIN_ID'] = str(self.domain)
+        env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+        env['PYTHONUNBUFFERED'] = '1'
+        env.update({k: str(v) for k, v in extra.items()})
+        return env
+
+    def start(self, exe, *args, env=None, **popen):
+        """Start ``.venv/bin/<exe> args...``; its output is kept for :meth:`logs`."""
+        log = tempfile.TemporaryFile('w+')
+        p = subprocess.Popen([os.path.join(BIN, exe), *args], env=env or self.env(),
+                             stdout=log, stderr=subprocess.STDOUT, start_new_session=True,
+                             **popen)
+        p.log = log
+        self.procs.append(p)
+        return p
+
+    def spin_until(self, predicate, timeout=10.0, what='condition'):
+        """Spin the harness node until ``predicate()`` is truthy; fail naming ``what``."""
+        deadline = time.monotonic() + timeout
+        while True:
+            self.executor.spin_once(timeout_sec=0.02)
+            value = predicate()
+            if value:
+                return value
+            if time.monotonic() > deadline:
+                pytest.fail(f'timed out after {timeout} s waiting for {what}' + self.logs())
+
+    def spin_for(self, seconds):
+        deadline = time.monotonic() + seconds
+        while time.monotonic() < deadline:
+            self.executor.spin_once(timeout_sec=0.02)
+
+    def logs(self):
+        """The tail of every started process's output, for failure messages."""
+        out = []
+        for p in self.procs:
+            p.log.seek(0)
+            out.append(f'--- {p.args[0]} (exit {p.poll()}) ---\n' + p.log.read()[-3000:])
+        return ('\n' + '\n'.join(out)) if out else ''
+
+    def stop(self, proc, sig=signal.SIGTERM, timeout=10.0):
+        """Signal ``proc``'s process group and wait; return its exit status."""
+        if proc.poll() is None:
+            try:
+                os.killpg(proc.pid, sig)
+            except ProcessLookupError:
+                pass
+            try:
+                proc.wait(timeout)
+            except subprocess.TimeoutExpired:
+                os.killpg(proc.pid, signal.SIGKILL)
+                proc.wait(5)
+        return proc.returncode
+
+    def close(self):
+        for p in self.procs:
+            self.stop(p)
+        self.node.destroy_node()
+        self.executor.shutdown()
+        self.context.try_shutdown()
+
+
+@pytest.fixture
+def ros(ros_domain):
+    """A :class:`RosHarness` in a private domain; node processes are stopped afterwards."""
+    harness = RosHarness(ros_domain)
+    try:
+        yield harness
+    finally:
+        harness.close()
