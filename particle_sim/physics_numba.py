@@ -1,0 +1,110 @@
+"""The fused, parallel numba kernel for :meth:`particle_sim.physics.ParticleSystem.step`.
+
+It performs exactly the numpy reference's integrate, collide and respawn test, one particle per
+loop iteration, in one pass over memory. Respawning itself (random draws) stays in numpy, so
+both backends share one random stream and agree to float tolerance. Importing this module
+raises ImportError when numba is missing, which selects the numpy backend.
+"""
+
+import math
+
+import numba
+import numpy as np
+
+from particle_sim.physics import MAX_ACCEL, MAX_SPEED, MIN_R2, PUSH_OUT
+
+
+@numba.njit(inline='always')
+def _bounce(vx, vy, vz, nx, ny, nz, rest):
+    vn = vx * nx + vy * ny + vz * nz
+    if vn < 0.0:
+        s = (1.0 + rest) * vn
+        return vx - s * nx, vy - s * ny, vz - s * nz
+    return vx, vy, vz
+
+
+@numba.njit(parallel=True, error_model='numpy', fastmath=True, cache=True)
+def _kernel(seg, v, m, life, flags, dt, k1, k2, wind, att, center, far2, cap2, rest,
+            centers, radii, push_out, continuous):
+    n = seg.shape[0]
+    ns = radii.shape[0]
+    inv_dt = 1.0 / dt
+    for i in numba.prange(n):
+        x0, y0, z0 = seg[i, 1, 0], seg[i, 1, 1], seg[i, 1, 2]
+        vx, vy, vz = v[0, i], v[1, i], v[2, i]
+        mi = m[i]
+        # forces into an accumulator, as in the numpy reference
+        dx, dy, dz = att[0] - x0, att[1] - y0, att[2] - z0
+        r2 = max(dx * dx + dy * dy + dz * dz, MIN_R2)
+        inv_r = 1.0 / math.sqrt(r2)
+        s = mi * min(k1 * inv_r * inv_r, MAX_ACCEL) * inv_r
+        k = min(k2, mi * inv_dt)
+        fx = s * dx - k * (vx - wind[0])
+        fy = s * dy - k * (vy - wind[1])
+        fz = s * dz - k * (vz - wind[2])
+        # explicit Euler from the old state
+        x1, y1, z1 = x0 + dt * vx, y0 + dt * vy, z0 + dt * vz
+        h = dt / mi
+        vx = min(max(vx + h * fx, -MAX_SPEED), MAX_SPEED)
+        vy = min(max(vy + h * fy, -MAX_SPEED), MAX_SPEED)
+        vz = min(max(vz + h * fz, -MAX_SPEED), MAX_SPEED)
+        if continuous and ns > 0:
+            ex, ey, ez = x1 - x0, y1 - y0, z1 - z0
+            a = ex * ex + ey * ey + ez * ez
+            best = np.inf
+            hit = -1
+            if a > 0.0:
+                for j in range(ns):
+                    fx0, fy0, fz0 = x0 - centers[j, 0], y0 - centers[j, 1], z0 - centers[j, 2]
+                    b = fx0 * ex + fy0 * ey + fz0 * ez
+                    cc = fx0 * fx0 + fy0 * fy0 + fz0 * fz0 - radii[j] * radii[j]
+                    disc = b * b - a * cc
+                    if cc >= 0.0 and disc >= 0.0 and b < 0.0:
+                        t = (-b - math.sqrt(disc)) / a
+                        if t <= 1.0 and t < best:
+                            best = t
+                            hit = j
+            if hit >= 0:
+                r = radii[hit]
+                nx = (x0 + best * ex - centers[hit, 0]) / r
+                ny = (y0 + best * ey - centers[hit, 1]) / r
+                nz = (z0 + best * ez - centers[hit, 2]) / r
+                nn = math.sqrt(nx * nx + ny * ny + nz * nz)
+                nx, ny, nz = nx / nn, ny / nn, nz / nn
+                vx, vy, vz = _bounce(vx, vy, vz, nx, ny, nz, rest)
+                q = r * (1.0 + PUSH_OUT)
+                x1, y1, z1 = centers[hit, 0] + nx * q, centers[hit, 1] + ny * q, \
+                    centers[hit, 2] + nz * q
+        for j in range(ns):
+            ddx, ddy, ddz = x1 - centers[j, 0], y1 - centers[j, 1], z1 - centers[j, 2]
+            d2 = ddx * ddx + ddy * ddy + ddz * ddz
+            r = radii[j]
+            if d2 < r * r:
+                dist = math.sqrt(d2)
+                if dist > 0.0:
+                    nx, ny, nz = ddx / dist, ddy / dist, ddz / dist
+                else:
+                    nx, ny, nz = 0.0, 0.0, 1.0
+                vx, vy, vz = _bounce(vx, vy, vz, nx, ny, nz, rest)
+                if push_out:
+                    q = r * (1.0 + PUSH_OUT)
+                    x1, y1, z1 = centers[j, 0] + nx * q, centers[j, 1] + ny * q, \
+                        centers[j, 2] + nz * q
+        seg[i, 0, 0], seg[i, 0, 1], seg[i, 0, 2] = x0, y0, z0
+        seg[i, 1, 0], seg[i, 1, 1], seg[i, 1, 2] = x1, y1, z1
+        v[0, i], v[1, i], v[2, i] = vx, vy, vz
+        life[i] -= 1
+        cx, cy, cz = x1 - center[0], y1 - center[1], z1 - center[2]
+        ax, ay, az = x1 - att[0], y1 - att[1], z1 - att[2]
+        flags[i] = (life[i] <= 0 or cx * cx + cy * cy + cz * cz > far2
+                    or ax * ax + ay * ay + az * az < cap2)
+
+
+def step_kernel(seg, v, m, life, flags, p):
+    """One step in place: seg (N, 2, 3) with positions in seg[:, 1], v (3, N), m, life, flags
+    (N,)."""
+    _kernel(seg, v, m, life, flags, float(p.dt), float(p.k1), float(p.k2), p.wind,
+            p.attractor, p.scene_center, float(p.far_distance) ** 2,
+            float(p.capture_radius) ** 2, float(p.restitution), p.obstacle_centers,
+            p.obstacle_radii, p.collision_mode == 'push_out',
+            p.collision_detection == 'continuous')
