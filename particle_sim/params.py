@@ -17,6 +17,7 @@ from rcl_interfaces.msg import (
     ParameterType,
     SetParametersResult,
 )
+from rclpy.exceptions import ParameterException
 from rclpy.parameter import Parameter
 
 _TYPES = {
@@ -102,13 +103,21 @@ def declare(node, specs: Sequence[Spec]) -> Dict[str, Any]:
     for s in specs:
         if isinstance(s.default, (list, tuple)) and not s.default:
             # An empty list would be typed BYTE_ARRAY: declare the type, then set it empty.
+            # A read-only one is declared writable first, then given its real descriptor.
             ptype = Parameter.Type(_TYPES[s.kind])
-            p = node.declare_parameter(s.name, ptype, s.descriptor())
+            d = s.descriptor()
+            d.read_only = False
+            p = node.declare_parameter(s.name, ptype, d)
             if p.type_ == Parameter.Type.NOT_SET:
                 node.set_parameters([Parameter(s.name, ptype, [])])
                 p = node.get_parameter(s.name)
+            if s.read_only:
+                node.set_descriptor(s.name, s.descriptor())
         else:
-            p = node.declare_parameter(s.name, s.default, s.descriptor())
+            try:
+                p = node.declare_parameter(s.name, s.default, s.descriptor())
+            except ParameterException as e:  # an override outside the descriptor's range
+                raise ValueError(f'bad parameter at start-up: {e}') from None
         values[s.name] = list(p.value) if isinstance(p.value, (list, tuple)) else p.value
     return values
 

@@ -1,0 +1,172 @@
+"""The ASCII curve file: n >= 3 sets of values, one set per line.
+
+Format (see docs/curve_animator.md):
+
+- values are separated by whitespace or commas (one comma between two values at most);
+- blank lines are ignored, and ``#`` starts a comment that runs to the end of the line;
+- the optional header ``# columns: <name> <name> ...`` (before the first row) names the
+  columns; without it the 7 columns of :data:`DEFAULT_COLUMNS` are expected.
+
+Column names (:data:`CHANNELS`): ``emitter.x/.y/.z`` and ``attractor.x/.y/.z`` [m, frame
+``map``], ``mass`` [kg, > 0] and the extra channel ``ejection.x/.y/.z`` (mean ejection velocity
+[m/s]). A 3-D channel needs all three of its columns. Columns may come in any order.
+
+Every problem raises :class:`CurveFileError` with the message ``path:line: what is wrong``;
+line 0 means the file as a whole.
+"""
+
+import math
+import os
+import re
+from dataclasses import dataclass
+from typing import Dict, Tuple
+
+import numpy as np
+
+# channel name -> its column names, in the order the channel's vector takes them
+CHANNELS: Dict[str, Tuple[str, ...]] = {
+    'emitter': ('emitter.x', 'emitter.y', 'emitter.z'),
+    'attractor': ('attractor.x', 'attractor.y', 'attractor.z'),
+    'mass': ('mass',),
+    'ejection': ('ejection.x', 'ejection.y', 'ejection.z'),
+}
+COLUMN_NAMES = tuple(c for cols in CHANNELS.values() for c in cols)
+DEFAULT_COLUMNS = CHANNELS['emitter'] + CHANNELS['attractor'] + CHANNELS['mass']
+POSITIVE_COLUMNS = ('mass',)
+MAX_BYTES = 10 * 1024 * 1024
+MIN_SETS = 3
+
+_NUMBER = re.compile(r'[+-]?([0-9]+\.?[0-9]*|\.[0-9]+)([eE][+-]?[0-9]+)?', re.ASCII)
+_NOT_FINITE = re.compile(r'[+-]?(nan|inf|infinity)', re.ASCII | re.IGNORECASE)
+_SEPARATOR = re.compile(r'\s*,\s*|\s+')
+_HEADER = re.compile(r'#\s*columns\s*:(.*)', re.IGNORECASE | re.DOTALL)
+# Control characters other than tab and CR/LF mean the bytes are not text.
+_CONTROL = re.compile(r'[\x00-\x08\x0b-\x0c\x0e-\x1f\x7f-\x9f]')
+
+
+class CurveFileError(ValueError):
+    """Anything wrong with a curve file; ``str(e)`` is ``path:line: what is wrong``."""
+
+    def __init__(self, path, line, what):
+        self.path, self.line, self.what = str(path), int(line), what
+        super().__init__(f'{self.path}:{self.line}: {what}')
+
+
+@dataclass(frozen=True)
+class Curve:
+    """A parsed file: ``values`` has shape (n, k), one column per name in ``columns``."""
+
+    path: str
+    columns: Tuple[str, ...]
+    values: np.ndarray
+
+    def channels(self) -> Dict[str, np.ndarray]:
+        """Each channel in the file -> its values, shape (n, 1) or (n, 3), in CHANNELS order."""
+        index = {name: i for i, name in enumerate(self.columns)}
+        return {
+            ch: self.values[:, [index[c] for c in cols]]
+            for ch, cols in CHANNELS.items() if cols[0] in index
+        }
+
+
+def load(path) -> Curve:
+    """Read and parse the file at ``path``; raise :class:`CurveFileError` on any problem."""
+    path = os.fspath(path)
+    try:
+        with open(path, 'rb') as f:
+            size = os.fstat(f.fileno()).st_size
+            if size > MAX_BYTES:
+                raise CurveFileError(path, 0, f'file is {size} bytes, over the 10 MB limit')
+            data = f.read(MAX_BYTES + 1)
+    except OSError as e:
+        raise CurveFileError(path, 0, f'cannot read file: {e.strerror or e}') from None
+    if len(data) > MAX_BYTES:  # grew, or not a regular file
+        raise CurveFileError(path, 0, 'file is over the 10 MB limit')
+    return parse(data, path)
+
+
+def _decode(data, path):
+    try:
+        text = data.decode('utf-8-sig')
+    except UnicodeDecodeError as e:
+        line = data[:e.start].count(b'\n') + 1
+        raise CurveFileError(path, line, f'byte 0x{data[e.start]:02x} is not text') from None
+    bad = _CONTROL.search(text)
+    if bad:
+        line = text.count('\n', 0, bad.start()) + 1
+        raise CurveFileError(path, line, f'character 0x{ord(bad.group()):02x} is not text')
+    return text
+
+
+def _parse_header(names_text, path, line):
+    names = [n.lower() for n in _SEPARATOR.split(names_text.strip()) if n]
+    if not names:
+        raise CurveFileError(path, line, 'the columns header names no columns')
+    seen = set()
+    for name in names:
+        if name not in COLUMN_NAMES:
+            raise CurveFileError(path, line, f"unknown column name '{name}' (known: "
+                                 + ', '.join(COLUMN_NAMES) + ')')
+        if name in seen:
+            raise CurveFileError(path, line, f"column name '{name}' appears twice")
+        seen.add(name)
+    for cols in CHANNELS.values():
+        present = [c for c in cols if c in seen]
+        if present and len(present) != len(cols):
+            missing = ', '.join(c for c in cols if c not in seen)
+            raise CurveFileError(path, line, f'a 3-D channel needs all of {", ".join(cols)}; '
+                                 f'missing {missing}')
+    return tuple(names)
+
+
+def _parse_row(body, path, line, columns):
+    tokens = _SEPARATOR.split(body)
+    if len(tokens) != len(columns):
+        raise CurveFileError(path, line,
+                             f'expected {len(columns)} values, got {len(tokens)}'
+                             if all(tokens) else 'empty value between commas')
+    row = []
+    for name, token in zip(columns, tokens, strict=True):
+        if not token:
+            raise CurveFileError(path, line, 'empty value between commas')
+        if _NOT_FINITE.fullmatch(token):
+            raise CurveFileError(path, line, f"{name} is '{token}': NaN and inf are not allowed")
+        if not _NUMBER.fullmatch(token):
+            raise CurveFileError(path, line, f"{name}: '{token[:40]}' is not a number")
+        x = float(token)
+        if not math.isfinite(x):
+            raise CurveFileError(path, line, f"{name} is '{token[:40]}': too large to be finite")
+        if name in POSITIVE_COLUMNS and x <= 0.0:
+            raise CurveFileError(path, line, f'{name} must be > 0, got {token}')
+        row.append(x)
+    return row
+
+
+def parse(data: bytes, path='<data>') -> Curve:
+    """Parse the bytes of a curve file; ``path`` names it in error messages."""
+    text = _decode(data, path)
+    lines = text.split('\n')
+    columns, header_line, rows = None, 0, []
+    for number, raw in enumerate(lines, start=1):
+        stripped = raw.strip()
+        header = _HEADER.match(stripped)
+        if header:
+            if rows or columns is not None:
+                where = 'after the first row' if rows else f'twice (first on line {header_line})'
+                raise CurveFileError(path, number, f'columns header {where}')
+            columns, header_line = _parse_header(header.group(1), path, number), number
+            continue
+        body = stripped.split('#', 1)[0].strip()
+        if not body:
+            continue
+        if columns is None:
+            columns = DEFAULT_COLUMNS
+        rows.append(_parse_row(body, path, number, columns))
+    if not rows:
+        what = 'file is empty' if not text.strip() else 'no sets of values'
+        raise CurveFileError(path, 0, f'{what}; need at least {MIN_SETS}')
+    if len(rows) < MIN_SETS:
+        last = len(lines) - (1 if lines[-1] == '' else 0)
+        raise CurveFileError(path, last, f'only {len(rows)} sets of values; need at least '
+                             f'{MIN_SETS}')
+    return Curve(str(path), tuple(columns), np.array(rows, dtype=float))

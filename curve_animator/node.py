@@ -1,0 +1,195 @@
+"""The ``curve_animator`` node: moves emitter, attractor and mass along a closed Bezier curve.
+
+Each tick (``rate`` per second) t advances by ``t_increment`` (unless ``paused``) and the
+point is published on ``setpoints/<channel>`` for each channel the file carries: emitter and
+attractor as ``geometry_msgs/PointStamped`` (one stamp per tick) [m], mass as
+``std_msgs/Float64`` [kg], ejection as ``geometry_msgs/Vector3Stamped`` [m/s].
+``curve/markers`` (transient-local) shows the inputs, control points and curve.
+The file is polled about once a second; a bad new version is logged once and ignored.
+"""
+
+import os
+
+import numpy as np
+import rclpy.node
+from geometry_msgs.msg import PointStamped, Vector3Stamped
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from std_msgs.msg import Float64
+from visualization_msgs.msg import MarkerArray
+
+from curve_animator import bezier, curve_file, markers
+from particle_sim import params
+from particle_sim.dds import config_path
+from particle_sim.node_main import run
+
+DEFAULT_CURVE = 'lively.txt'
+EVALUATIONS = ('forward_differences', 'direct')
+POLL_PERIOD = 1.0  # [s] how often the file is checked for changes on disk
+
+SPECS = [
+    params.Spec('curve_file', str, config_path('curves', DEFAULT_CURVE),
+                'ASCII curve file to animate; a bare name not found in the working directory '
+                'is looked up in the installed config/curves/.'),
+    params.Spec('t_increment', float, 0.005, 'Step in t per tick (delta), in (0, 1].',
+                lo=0.0, hi=1.0, positive=True),
+    params.Spec('rate', float, 60.0, 'Ticks per second.', lo=0.0, hi=1000.0, positive=True,
+                units='Hz'),
+    params.Spec('paused', bool, False, 'Stop advancing t (the current setpoints are still '
+                'published every tick).'),
+    params.Spec('evaluation', str, 'forward_differences',
+                'How the point is computed each tick.', choices=EVALUATIONS),
+    params.Spec('frame_id', str, 'map', 'Frame of the setpoints and markers.'),
+    params.Spec('show_constraints', bool, True,
+                'Publish the input and control point markers (the curve is always sent).'),
+]
+
+SETPOINT_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE,
+                          durability=DurabilityPolicy.VOLATILE)
+LATCHED_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
+MESSAGE_TYPES = {'emitter': PointStamped, 'attractor': PointStamped, 'mass': Float64,
+                 'ejection': Vector3Stamped}
+
+
+def resolve(path):
+    """The file ``path`` names: as given, or a bare name from the installed curves folder."""
+    if not os.path.exists(path) and os.path.basename(path) == path:
+        installed = config_path('curves', path)
+        if os.path.exists(installed):
+            return installed
+    return path
+
+
+def file_key(path):
+    """What changes when the file does (None when it cannot be stat'ed)."""
+    try:
+        st = os.stat(path)
+    except OSError:
+        return None
+    return (st.st_ino, st.st_size, st.st_mtime_ns)
+
+
+class Animation:
+    """A loaded curve and where the animation is on it; no ROS."""
+
+    def __init__(self, path, delta, position=(0, 0.0)):
+        self.path = resolve(path)
+        self.key = file_key(self.path)
+        self.curve = curve_file.load(self.path)
+        self.channels = self.curve.channels()
+        # channel -> its column slice in the stacked value vector
+        self.slices, start = {}, 0
+        for name, values in self.channels.items():
+            self.slices[name] = slice(start, start + values.shape[1])
+            start += values.shape[1]
+        self.coeffs = bezier.coefficients(np.hstack(list(self.channels.values())))
+        segment, t = position
+        if segment >= len(self.coeffs):
+            segment, t = 0, 0.0
+        self.stepper = bezier.ForwardStepper(self.coeffs, delta, segment, t)
+
+    def value(self, evaluation):
+        """The current point, shape (k,), by forward differences or direct evaluation."""
+        if evaluation == 'direct':
+            return bezier.evaluate(self.coeffs, self.stepper.segment, self.stepper.t)
+        return self.stepper.value
+
+
+class CurveAnimator(rclpy.node.Node):
+    def __init__(self):
+        super().__init__('curve_animator')
+        self.values = params.declare(self, SPECS)
+        params.install(self, SPECS, self.values, self._cross_check, self._apply)
+        self.anim = Animation(self.values['curve_file'], self.values['t_increment'])
+        self._bad_key = False  # the file_key of the on-disk version last reported as bad
+        self._pubs = {}
+        self._markers_pub = self.create_publisher(MarkerArray, 'curve/markers', LATCHED_QOS)
+        self._sync_publishers()
+        self._tick_timer = self.create_timer(1.0 / self.values['rate'], self._tick)
+        self._poll_timer = self.create_timer(POLL_PERIOD, self._poll)
+        self._publish_markers()
+        self.get_logger().info(
+            f'animating {self.anim.path}: {len(self.anim.coeffs)} segments, channels '
+            + ', '.join(self.anim.channels))
+
+    @staticmethod
+    def _cross_check(candidate):
+        if not candidate['frame_id']:
+            return 'frame_id must not be empty'
+        return None
+
+    def _apply(self, candidate, changed):
+        if 'curve_file' in changed:
+            try:
+                anim = self._reload(candidate['curve_file'], candidate['t_increment'])
+            except curve_file.CurveFileError as e:
+                return str(e)
+            self.anim, self._bad_key = anim, False
+            self._sync_publishers()
+        elif 't_increment' in changed:
+            self.anim.stepper.set_delta(candidate['t_increment'])
+        if 'rate' in changed:
+            self._tick_timer.cancel()
+            self.destroy_timer(self._tick_timer)
+            self._tick_timer = self.create_timer(1.0 / candidate['rate'], self._tick)
+        if changed.keys() & {'curve_file', 'frame_id', 'show_constraints'}:
+            self._publish_markers(candidate)
+        return None
+
+    def _reload(self, path, delta):
+        s = self.anim.stepper
+        return Animation(path, delta, (s.segment, s.t))
+
+    def _sync_publishers(self):
+        for name in list(self._pubs):
+            if name not in self.anim.channels:
+                self.destroy_publisher(self._pubs.pop(name))
+        for name in self.anim.channels:
+            if name not in self._pubs:
+                self._pubs[name] = self.create_publisher(
+                    MESSAGE_TYPES[name], f'setpoints/{name}', SETPOINT_QOS)
+
+    def _publish_markers(self, values=None):
+        v = values or self.values
+        self._markers_pub.publish(markers.build(
+            self.anim.channels, v['frame_id'], self.get_clock().now().to_msg(),
+            v['show_constraints']))
+
+    def _tick(self):
+        if not self.values['paused']:
+            self.anim.stepper.step()
+        point = self.anim.value(self.values['evaluation'])
+        stamp = self.get_clock().now().to_msg()
+        for name, pub in self._pubs.items():
+            x = point[self.anim.slices[name]]
+            msg = MESSAGE_TYPES[name]()
+            if name == 'mass':
+                msg.data = float(x[0])
+            else:
+                msg.header.stamp, msg.header.frame_id = stamp, self.values['frame_id']
+                vec = msg.point if name != 'ejection' else msg.vector
+                vec.x, vec.y, vec.z = float(x[0]), float(x[1]), float(x[2])
+            pub.publish(msg)
+
+    def _poll(self):
+        key = file_key(self.anim.path)  # None while the file is missing
+        if key == self.anim.key or key == self._bad_key:
+            return  # unchanged, or this version was already reported
+        try:
+            anim = self._reload(self.anim.path, self.values['t_increment'])
+        except curve_file.CurveFileError as e:
+            self._bad_key = key
+            self.get_logger().error(f'{e}; keeping the previous curve')
+            return
+        self.anim, self._bad_key = anim, False
+        self._sync_publishers()
+        self._publish_markers()
+        self.get_logger().info(f'reloaded {anim.path}: {len(anim.coeffs)} segments')
+
+
+def main(args=None):
+    return run(CurveAnimator, args)
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())
