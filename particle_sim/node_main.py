@@ -11,12 +11,13 @@ class StartupError(Exception):
     """A configuration problem found while starting: printed as one line, exit status 2."""
 
 
-def run(make_node, args=None, executor_factory=None, on_stop=None):
+def run(make_node, args=None, executor_factory=None, on_stop=None, until=None):
     """Create the node with ``make_node()`` and spin it until SIGINT or SIGTERM.
 
     ``make_node`` may raise :class:`StartupError` (or ``ValueError``) for bad configuration; the
     message is printed without a traceback and the exit status is 2. Returns the exit status.
     ``on_stop(node)`` runs after spinning stops and before the node is destroyed.
+    ``until(node)``, when given, is polled while spinning; a truthy result stops the node too.
     """
     apply_fastdds_profile()
     import rclpy
@@ -43,6 +44,8 @@ def run(make_node, args=None, executor_factory=None, on_stop=None):
         executor.add_node(node)
         while not stop.is_set() and rclpy.ok():
             executor.spin_once(timeout_sec=0.1)
+            if until is not None and until(node):
+                break
         if on_stop is not None:
             on_stop(node)
         executor.shutdown(timeout_sec=1.0)

@@ -1,0 +1,417 @@
+"""recorder / player / bag storage: bytes in the bag are the bytes on the wire, and back.
+
+The bag is always read back with independent readers (the ``mcap`` library, rosbags' Reader).
+Fast DDS may pad a small serialized payload to a multiple of 4 bytes, so a message can arrive
+(and be recorded) with up to 3 zero bytes appended; :func:`same_payload` allows exactly that.
+"""
+
+import os
+import shutil
+import signal
+import struct
+import subprocess
+import sys
+import time
+from collections import defaultdict
+
+import pytest
+import yaml
+from mcap.reader import make_reader
+from rosbags.rosbag2 import Reader
+from rosbags.typesys import Stores, get_typestore
+
+from conftest import BIN, REPO, wait_for
+from particle_sim.bag_mcap import BagWriter
+from particle_sim.bag_queue import QueuedWriter
+from particle_sim.bag_recover import BagError, check_bag, recover, scan_mcap
+
+sys.path.insert(0, os.path.dirname(__file__))
+from bag_publisher import read_log  # noqa: E402
+
+HELPER = os.path.join(os.path.dirname(__file__), 'bag_publisher.py')
+PYTHON = os.path.join(BIN, 'python')
+TYPES = get_typestore(Stores.ROS2_JAZZY)
+FLOAT64 = 'std_msgs/msg/Float64'
+MARKERS = 'visualization_msgs/msg/MarkerArray'
+
+
+def same_payload(received, sent):
+    """True when ``received`` is ``sent``, or ``sent`` plus DDS's zero padding to 4 bytes."""
+    received, sent = bytes(received), bytes(sent)
+    pad = len(received) - len(sent)
+    return received[:len(sent)] == sent and 0 <= pad < 4 and received[len(sent):] == bytes(pad)
+
+
+def same_payloads(received, sent):
+    return len(received) == len(sent) and all(map(same_payload, received, sent))
+
+
+def mcap_messages(bag):
+    """[(topic, log_time, bytes)] in log-time order, read with the ``mcap`` library."""
+    (path,) = [os.path.join(bag, f) for f in os.listdir(bag) if f.endswith('.mcap')]
+    with open(path, 'rb') as f:
+        return [(c.topic, m.log_time, bytes(m.data))
+                for _s, c, m in make_reader(f).iter_messages(log_time_order=True)]
+
+
+def by_topic(items):
+    out = defaultdict(list)
+    for item in items:
+        out[item[0]].append(item[-1])
+    return out
+
+
+def synthetic(n=60, big=40_000):
+    """[(topic, t ns, bytes)]: small and big messages interleaved, times increasing."""
+    out = []
+    for i in range(n):
+        out.append(('/small', 1_000_000 + i * 10_000, struct.pack('<4xd', i) + bytes(i % 7)))
+        if i % 3 == 0:
+            out.append(('/big', 1_000_000 + i * 10_000 + 5, os.urandom(big + i)))
+    return out
+
+
+def write_bag(path, msgs, flush_every=None, close=True, **kw):
+    w = BagWriter(path, **kw)
+    w.open()
+    conns = {'/small': w.add_connection('/small', FLOAT64, typestore=TYPES),
+             '/big': w.add_connection('/big', MARKERS, typestore=TYPES)}
+    for i, (topic, t, data) in enumerate(msgs):
+        w.write(conns[topic], t, data)
+        if flush_every and i % flush_every == flush_every - 1:
+            w.flush()
+    if close:
+        w.close()
+    else:
+        w.storage.file.flush()
+    return w
+
+
+# -- storage, no DDS ---------------------------------------------------------------------------
+@pytest.mark.parametrize('compression', ['none', 'zstd'])
+def test_fast_writer_bytes_match_for_independent_readers(tmp_path, compression):
+    pytest.importorskip('zstandard') if compression == 'zstd' else None
+    msgs = synthetic()
+    bag = str(tmp_path / 'bag')
+    write_bag(bag, msgs, flush_every=17, compression=compression, chunk_size=4096,
+              compress_large=compression == 'zstd')
+    assert mcap_messages(bag) == msgs
+    with Reader(bag) as r:
+        assert [(c.topic, t, d) for c, t, d in r.messages()] == msgs
+        assert {c.topic: c.msgcount for c in r.connections} == {'/small': 60, '/big': 20}
+        assert {c.topic: c.digest for c in r.connections}['/small'] == \
+            TYPES.hash_rihs01(FLOAT64)
+    meta = yaml.safe_load(open(os.path.join(bag, 'metadata.yaml')))['rosbag2_bagfile_information']
+    assert meta['version'] == 9 and meta['storage_identifier'] == 'mcap'
+    assert meta['message_count'] == 80
+    assert meta['starting_time']['nanoseconds_since_epoch'] == 1_000_000
+
+
+def test_big_messages_are_single_chunks_and_small_ones_batched(tmp_path):
+    bag = str(tmp_path / 'bag')
+    write_bag(bag, synthetic(), chunk_size=4096)
+    s = scan_mcap(os.path.join(bag, 'bag.mcap'))
+    assert s.complete
+    singles = [c for c in s.chunks if list(c['parsed']) == [2]]
+    assert len(singles) == 20 and all(len(c['parsed'][2]) == 1 for c in singles)
+    assert all(c['uncompressed_size'] >= 40_000 for c in singles)
+    small = [c for c in s.chunks if 1 in c['parsed']]
+    assert sum(len(c['parsed'][1]) for c in small) == 60
+
+
+def test_sqlite3_written_from_writer_thread_and_recoverable(tmp_path):
+    bag = str(tmp_path / 'bag')
+
+    def make():
+        w = BagWriter(bag, storage='sqlite3')
+        w.open()
+        return w
+
+    q = QueuedWriter(make, flush_period=0.05)
+    q.start()
+    q.add_topic('/small', FLOAT64, '', TYPES.hash_rihs01(FLOAT64))
+    msgs = [m for m in synthetic() if m[0] == '/small']
+    for topic, t, data in msgs:
+        q.put(topic, t, t, data)
+    wait_for(lambda: q.written_msgs == len(msgs), 5, what='writes')
+    flushes = q.flushes
+    wait_for(lambda: q.flushes > flushes, 5, what='a commit after the last write')
+    killed = str(tmp_path / 'killed')
+    shutil.copytree(bag, killed)  # what a SIGKILL now would leave: no metadata.yaml
+    assert not os.path.exists(os.path.join(killed, 'metadata.yaml'))
+    assert q.close(10) and q.error is None
+    with Reader(bag) as r:
+        assert [d for _c, _t, d in r.messages()] == [m[2] for m in msgs]
+    assert 'metadata.yaml rewritten' in recover(killed)
+    with Reader(killed) as r:
+        assert [d for _c, _t, d in r.messages()] == [m[2] for m in msgs]
+
+
+@pytest.mark.parametrize('compression', ['none', 'zstd'])
+def test_recover_keeps_exactly_the_complete_chunks(tmp_path, compression):
+    pytest.importorskip('zstandard') if compression == 'zstd' else None
+    msgs = synthetic(n=90)
+    src = str(tmp_path / 'src')
+    write_bag(src, msgs, flush_every=10, close=False, compression=compression, chunk_size=8192)
+    full = open(os.path.join(src, 'src.mcap'), 'rb').read()
+    flushed_prefixes = []
+    for cut in sorted({len(full)} | set(range(8, len(full), max(1, len(full) // 37)))):
+        bag = tmp_path / f'cut{cut}'
+        bag.mkdir()
+        (bag / f'cut{cut}.mcap').write_bytes(full[:cut])
+        report = recover(str(bag))
+        got = mcap_messages(str(bag))
+        assert got == msgs[:len(got)], f'cut at {cut}: not a prefix'
+        with Reader(str(bag)) as r:
+            assert [(c.topic, t, d) for c, t, d in r.messages()] == got
+            assert r.message_count == len(got)
+        assert f'{len(got)} messages' in report
+        flushed_prefixes.append(len(got))
+    # Without truncation nothing is lost: every flushed message and every big one is there.
+    assert flushed_prefixes[-1] >= 90 + 30 - 10
+    assert flushed_prefixes == sorted(flushed_prefixes)
+
+
+def test_recover_stops_at_garbage_and_reports_it(tmp_path):
+    msgs = synthetic()
+    src = str(tmp_path / 'src')
+    write_bag(src, msgs, flush_every=5, close=False, chunk_size=4096)
+    data = bytearray(open(os.path.join(src, 'src.mcap'), 'rb').read())
+    s = scan_mcap(os.path.join(src, 'src.mcap'))
+    victim = s.chunks[len(s.chunks) // 2]['offset']
+    data[victim] = 0xEE  # not an MCAP opcode
+    bag = tmp_path / 'bad'
+    bag.mkdir()
+    (bag / 'bad.mcap').write_bytes(bytes(data))
+    report = recover(str(bag))
+    assert f'unknown record opcode 0xee at byte {victim}' in report
+    got = mcap_messages(str(bag))
+    assert 0 < len(got) < len(msgs) and got == msgs[:len(got)]
+
+
+def test_clear_errors_for_bad_bags(tmp_path):
+    with pytest.raises(BagError, match='not an MCAP file'):
+        (tmp_path / 'junk').mkdir()
+        (tmp_path / 'junk' / 'junk.mcap').write_bytes(b'hello, not a bag at all')
+        recover(str(tmp_path / 'junk'))
+    with pytest.raises(BagError, match='no .mcap or .db3'):
+        (tmp_path / 'empty').mkdir()
+        recover(str(tmp_path / 'empty'))
+    with pytest.raises(BagError, match='does not exist'):
+        check_bag(str(tmp_path / 'nope'))
+    bag = str(tmp_path / 'bag')
+    write_bag(bag, synthetic())
+    path = os.path.join(bag, 'bag.mcap')
+    with open(path, 'r+b') as f:
+        f.truncate(os.path.getsize(path) // 2)
+    with pytest.raises(BagError, match=r'truncated .*recorder --recover'):
+        check_bag(bag)
+    os.remove(os.path.join(bag, 'metadata.yaml'))
+    with pytest.raises(BagError, match=r'no metadata.yaml.*recorder --recover'):
+        check_bag(bag)
+
+
+def test_recorder_recover_cli_exit_status(tmp_path):
+    (tmp_path / 'junk').mkdir()
+    (tmp_path / 'junk' / 'junk.mcap').write_bytes(b'\0' * 100)
+    bad = subprocess.run([os.path.join(BIN, 'recorder'), '--recover', str(tmp_path / 'junk')],
+                         capture_output=True, text=True, timeout=60)
+    assert bad.returncode == 2
+    assert 'recorder: error: cannot recover' in bad.stderr and 'not an MCAP' in bad.stderr
+    src = str(tmp_path / 'ok')
+    write_bag(src, synthetic(), flush_every=5, close=False, chunk_size=4096)
+    good = subprocess.run([os.path.join(BIN, 'recorder'), '--recover', src],
+                          capture_output=True, text=True, timeout=60)
+    assert good.returncode == 0, good.stderr
+    assert len(mcap_messages(src)) == 80
+
+
+# -- live: recorder and player processes over DDS -------------------------------------------
+def _subs_on(ros, topics):
+    return all(ros.node.count_subscribers(t) >= 1 for t in topics)
+
+
+LIVE_TOPICS = ['/particles/segments', '/setpoints/emitter', '/setpoints/mass', '/scene/markers']
+
+
+def test_record_live_publisher_byte_for_byte(ros, tmp_path):
+    from diagnostic_msgs.msg import DiagnosticArray
+
+    diags = []
+    ros.node.create_subscription(DiagnosticArray, '/diagnostics', diags.append, 10)
+    bag = str(tmp_path / 'live')
+    rec = ros.start('recorder', '--ros-args', '-p', f'output:={bag}')
+    log = str(tmp_path / 'published.bin')
+    pub = ros.start('python', HELPER, log, '2.0', '20', '20000')
+    assert pub.wait(60) == 0, ros.logs()
+    ros.spin_until(lambda: any(float(kv.value) > 0 for d in diags for s in d.status
+                               for kv in s.values if kv.key == 'mb_written'),
+                   10, 'diagnostics reporting MB written')
+    assert ros.stop(rec, signal.SIGINT) == 0, ros.logs()
+
+    published = by_topic([('/' + t, d) for t, _w, d in read_log(log)])
+    recorded = by_topic(mcap_messages(bag))
+    assert set(recorded) == set(LIVE_TOPICS)
+    assert len(published['/particles/segments']) >= 40
+    for topic in LIVE_TOPICS:
+        assert same_payloads(recorded[topic], published[topic]), topic
+    assert len(recorded['/particles/segments'][0]) > 20000 * 24
+
+    with Reader(bag) as r:
+        conns = {c.topic: c for c in r.connections}
+    scene = conns['/scene/markers'].ext.offered_qos_profiles
+    assert scene and all(q.durability.name == 'TRANSIENT_LOCAL' for q in scene)
+    seg = conns['/particles/segments'].ext.offered_qos_profiles
+    assert seg and all(q.durability.name == 'VOLATILE' for q in seg)
+    assert conns['/setpoints/mass'].digest == TYPES.hash_rihs01(FLOAT64)
+    assert conns['/particles/segments'].digest == TYPES.hash_rihs01(MARKERS)
+    keys = {kv.key for d in diags for s in d.status for kv in s.values}
+    assert {'messages_written', 'mb_written', 'queue_depth'} <= keys
+
+
+def _play_and_receive(ros, bag, args, count, late=()):
+    """Play ``bag``; receive segments (and the ``late`` topics, subscribed only after three
+    segments arrived) until ``count`` segments are in. Returns {topic: [(receive ns, bytes)]}
+    with the middleware's receive time (wall clock), not the time this process got around to
+    the callback."""
+    from rclpy.qos import DurabilityPolicy, QoSProfile
+    from visualization_msgs.msg import MarkerArray
+
+    got = defaultdict(list)
+    subs = []
+
+    def subscribe(topic, latched):
+        qos = QoSProfile(depth=100, durability=DurabilityPolicy.TRANSIENT_LOCAL if latched
+                         else DurabilityPolicy.VOLATILE)
+        subs.append(ros.node.create_subscription(
+            MarkerArray, topic,
+            lambda data, info, t=topic: got[t].append((info['received_timestamp'], data)),
+            qos, raw=True))
+
+    segments = '/particles/segments'
+    subscribe(segments, False)
+    player = ros.start('player', bag, '--ros-args', '-p', 'wait_for_subscribers:=1', *args)
+    if late:
+        ros.spin_until(lambda: len(got[segments]) >= 3, 20, 'first segments')
+        for topic in late:
+            subscribe(topic, True)
+    ros.spin_until(lambda: len(got[segments]) >= count and all(got[t] for t in late), 20,
+                   'played segments')
+    assert player.wait(20) == 0, ros.logs()
+    for sub in subs:
+        ros.node.destroy_subscription(sub)
+    return got
+
+
+def check_schedule(received, stamps, rate):
+    """Receive times (ns) follow bag ``stamps`` (ns) played at ``rate``.
+
+    Robust to a loaded machine (other suites run alongside): the least-delayed message anchors
+    the schedule, most messages must be within 15 ms of it and the whole span within 10 %.
+    Publishing all at once, or at the wrong rate, fails all three.
+    """
+    due = [(t - stamps[0]) / rate / 1e9 for t in stamps]
+    have = [(t - received[0]) / 1e9 for t in received]
+    late = [h - d for h, d in zip(have, due)]
+    late = sorted(x - min(late) for x in late)
+    assert late[len(late) // 2] < 0.015, f'median lateness {late[len(late) // 2]:.3f} s'
+    assert late[int(len(late) * 0.8)] < 0.05, f'lateness [s]: {late}'
+    span, want = have[-1] - have[0], due[-1] - due[0]
+    assert abs(span - want) < 0.1 * want, f'played over {span:.3f} s, recorded {want:.3f} s'
+
+
+def test_player_replays_bytes_on_schedule_with_recorded_qos(ros, tmp_path):
+    from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+
+    from particle_sim.bag_ros import to_bag_qos
+
+    bag = str(tmp_path / 'play')
+    latched = to_bag_qos(QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                                    durability=DurabilityPolicy.TRANSIENT_LOCAL))
+    w = BagWriter(bag)
+    w.open()
+    seg = w.add_connection('/particles/segments', MARKERS, typestore=TYPES)
+    scene = w.add_connection('/scene/markers', MARKERS, typestore=TYPES,
+                             offered_qos_profiles=[latched])
+    t0 = 1_700_000_000_000_000_000
+    scene_bytes = os.urandom(1000)
+    w.write(scene, t0, scene_bytes)
+    stamps, sent = [], []
+    for i in range(40):  # irregular gaps, so the schedule is really checked: 2 s in all
+        t = t0 + int(i * 50e6 + (20e6 if i % 4 == 1 else 0))
+        data = os.urandom(100_000 + i)
+        w.write(seg, t, data)
+        stamps.append(t)
+        sent.append(data)
+    w.close()
+
+    # The scene is sent first; a transient-local subscriber joining later still gets it.
+    got = _play_and_receive(ros, bag, [], 40, late=['/scene/markers'])
+    assert [d for _t, d in got['/scene/markers']] == [scene_bytes]
+    recv = got['/particles/segments']
+    assert [d for _t, d in recv] == sent
+    check_schedule([t for t, _d in recv], stamps, 1.0)
+
+    fast = _play_and_receive(ros, bag, ['-p', 'rate:=2.0', '-p', 'start_offset:=0.3',
+                                        '-p', 'topics:=[/particles/segments]'], 34)
+    recv = fast['/particles/segments']
+    assert [d for _t, d in recv] == sent[6:]
+    check_schedule([t for t, _d in recv], stamps[6:], 2.0)
+
+
+def test_sigkill_then_recover_loses_at_most_the_last_second(ros, tmp_path):
+    bag = str(tmp_path / 'killed')
+    rec = ros.start('recorder', '--ros-args', '-p', f'output:={bag}',
+                    '-p', 'flush_period:=1.0')
+    log = str(tmp_path / 'published.bin')
+    ros.start('python', HELPER, log, '30.0', '20', '10000')
+    mcap_path = os.path.join(bag, 'killed.mcap')
+    # Kill once a few seconds of steady publishing have gone by.
+    wait_for(lambda: os.path.exists(log) and sum(
+        1 for t, _w, _d in read_log(log) if t == 'setpoints/mass') >= 6, 40, interval=0.2,
+        what='a few seconds of publishing')
+    os.killpg(rec.pid, signal.SIGKILL)
+    kill_ns = time.time_ns()
+    rec.wait(10)
+    assert not os.path.exists(os.path.join(bag, 'metadata.yaml'))
+    assert os.path.getsize(mcap_path) > 0
+    done = subprocess.run([os.path.join(BIN, 'recorder'), '--recover', bag], cwd=REPO,
+                          capture_output=True, text=True, timeout=60)
+    assert done.returncode == 0, done.stderr
+
+    recorded = by_topic(mcap_messages(bag))
+    sent = defaultdict(list)
+    for t, wall, data in read_log(log):
+        sent['/' + t].append((wall, data))
+    for topic in ('/particles/segments', '/setpoints/emitter', '/setpoints/mass'):
+        got = recorded[topic]
+        assert got, topic
+        # What was recorded is exactly what was sent, from some first message on (DDS
+        # discovery decides which one), with nothing skipped.
+        first = next(i for i, (_w, d) in enumerate(sent[topic]) if same_payload(got[0], d))
+        assert same_payloads(got, [d for _w, d in sent[topic][first:first + len(got)]]), topic
+        last_wall = sent[topic][first + len(got) - 1][0]
+        lost = (kill_ns - last_wall) / 1e9
+        # flush period 1 s; the 2 Hz topic may also have 0.5 s between its last two samples.
+        slack = 0.5 if topic == '/setpoints/mass' else 0.0
+        assert lost < 1.0 + 0.35 + slack, f'{topic}: the last {lost:.2f} s are missing'
+    meta = yaml.safe_load(open(os.path.join(bag, 'metadata.yaml')))['rosbag2_bagfile_information']
+    counts = {t['topic_metadata']['name']: t['message_count']
+              for t in meta['topics_with_message_count']}
+    assert counts['/particles/segments'] == len(recorded['/particles/segments'])
+    with Reader(bag) as r:
+        assert r.message_count == sum(len(v) for v in recorded.values())
+
+
+def test_player_reports_a_truncated_bag_in_one_line(ros, tmp_path):
+    bag = str(tmp_path / 'bag')
+    write_bag(bag, synthetic())
+    path = os.path.join(bag, 'bag.mcap')
+    with open(path, 'r+b') as f:
+        f.truncate(os.path.getsize(path) - 100)
+    p = ros.start('player', bag)
+    assert p.wait(30) == 2
+    p.log.seek(0)
+    out = p.log.read()
+    assert 'player: error: cannot read bag' in out and 'recorder --recover' in out
+    assert 'Traceback' not in out
