@@ -1,0 +1,170 @@
+"""The ``viewer`` node: draws the simulator's and the animator's markers and steers both.
+
+A thin ROS adapter around :class:`~particle_sim.viewer_app.ViewerApp`. The animation loop owns
+the main thread (GLFW needs it); a ROS executor spins in a background thread, receives the
+MarkerArrays as raw CDR bytes and decodes them with the package's numpy codec
+(:class:`~particle_sim.viewer_feed.Feed`); the newest frame wins.
+
+Subscribes (relative names): every topic in ``segment_topics`` (default
+``particles/segments``), ``scene/markers`` and ``curve/markers`` (transient-local).
+"""
+
+import threading
+
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from visualization_msgs.msg import MarkerArray
+
+from particle_sim import params
+from particle_sim.node_main import StartupError, run
+from particle_sim.render.colors import parse_color
+from particle_sim.viewer_app import Settings, ViewerApp
+from particle_sim.viewer_controls import Controls
+from particle_sim.viewer_feed import Feed
+
+S = params.Spec
+SPECS = [
+    S('headless', bool, False, 'Render offscreen with EGL (no display) and write PNG frames.',
+      read_only=True),
+    S('width', int, 1280, 'Image width (the initial window width).', lo=16, hi=8192,
+      units='px'),
+    S('height', int, 720, 'Image height (the initial window height).', lo=16, hi=8192,
+      units='px'),
+    S('render_mode', str, 'lines', 'How particles are drawn: motion-blurred segments or '
+      'round view-facing billboards at the segment heads.', choices=('lines', 'billboards')),
+    S('show_constraints', bool, True, 'Draw the curve inputs, control points and curves.'),
+    S('blending', bool, True, 'Blend particles (alpha for lines, additive for billboards).'),
+    S('point_size', float, 5.0, 'Billboard diameter at the orbit distance (perspective '
+      'scaled).', lo=1.0, hi=64.0, units='px'),
+    S('background', str, '#0b0f17', "Background colour, '#rrggbb' or 'r,g,b'."),
+    S('show_grid', bool, True, 'Draw the ground grid on z = 0.'),
+    S('fixed_frame', str, 'map', 'The one frame markers are drawn in; others are skipped.',
+      read_only=True),
+    S('output_dir', str, 'out/viewer', 'Where PNG frames and screenshots are written.'),
+    S('frame_interval', float, 1.0, 'Seconds between PNG frames (headless, or record_window).',
+      lo=0.0, hi=3600.0, positive=True, units='s'),
+    S('duration', float, 0.0, 'Quit after this many seconds; 0 runs until stopped.', lo=0.0,
+      hi=1e9, units='s'),
+    S('max_fps', float, 60.0, 'Window frame-rate cap; 0 draws as fast as possible.', lo=0.0,
+      hi=1000.0, units='Hz'),
+    S('record_window', bool, False, 'Also write the window (with its panel) to output_dir '
+      'every frame_interval.'),
+    S('show_panel', bool, True, 'Show the controls panel in the window.'),
+    S('simulator_node', str, 'simulator', 'Node whose parameters the panel sets.',
+      read_only=True),
+    S('animator_node', str, 'curve_animator', 'The curve animator the panel controls.',
+      read_only=True),
+    S('segment_topics', 'string[]', ['particles/segments'], 'Segment topics drawn together '
+      '(one per simulator shard).', read_only=True),
+]
+SETTINGS = ('headless', 'width', 'height', 'render_mode', 'show_constraints', 'blending',
+            'point_size', 'background', 'show_grid', 'output_dir', 'frame_interval',
+            'duration', 'max_fps', 'record_window', 'show_panel')
+
+SEGMENTS_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
+                          reliability=ReliabilityPolicy.RELIABLE,
+                          durability=DurabilityPolicy.VOLATILE)
+LATCHED_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
+                         reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+
+class ViewerNode(Node):
+    def __init__(self):
+        super().__init__('viewer')
+        self.values = params.declare(self, SPECS)
+        self.settings = Settings(**{k: self.values[k] for k in SETTINGS})
+        params.install(self, SPECS, self.values, self._cross_check, self._apply)
+        log = self.get_logger()
+        topics = list(self.values['segment_topics'])
+        if not topics:
+            raise StartupError('segment_topics is empty: give at least one topic')
+        self.feed = Feed(topics, self.values['fixed_frame'], warn=log.warning, info=log.info)
+        self.subs = [self.create_subscription(
+            MarkerArray, t, lambda buf, t=t: self.feed.on_segments(t, buf), SEGMENTS_QOS,
+            raw=True) for t in topics]
+        self.subs.append(self.create_subscription(
+            MarkerArray, 'scene/markers', self.feed.on_scene, LATCHED_QOS, raw=True))
+        self.subs.append(self.create_subscription(
+            MarkerArray, 'curve/markers', self.feed.on_curve, LATCHED_QOS, raw=True))
+        self.catch_up_timer = self.create_timer(0.05, self.feed.catch_up)
+        self.controls = Controls(self, self.values['simulator_node'],
+                                 self.values['animator_node'])
+        from particle_sim.render.context import ContextError
+
+        try:
+            self.app = ViewerApp(self.settings, self.feed, self.controls,
+                                 set_param=self.set_own, log=log.info)
+        except ContextError as e:
+            raise StartupError(str(e)) from None
+
+    @staticmethod
+    def _cross_check(candidate):
+        try:
+            parse_color(candidate['background'])
+        except ValueError as e:
+            return f'background: {e}'
+        return None
+
+    def _apply(self, candidate, changed):
+        for name, value in changed.items():
+            if name in SETTINGS:
+                setattr(self.settings, name, value)
+        return None
+
+    def set_own(self, name, value):
+        """A key or panel change of one of our own parameters (validated like any other)."""
+        result = self.set_parameters([Parameter(name, value=value)])[0]
+        if not result.successful:
+            self.get_logger().warning(f'{name}: {result.reason}')
+
+    def close(self):
+        self.app.close()
+
+
+class FrameLoopExecutor:
+    """For :func:`~particle_sim.node_main.run`: ROS spins in a background thread, and each
+    ``spin_once`` runs one frame of the animation loop in the calling (main) thread."""
+
+    def __init__(self, frame):
+        from rclpy.executors import SingleThreadedExecutor
+
+        self.frame = frame
+        self.ros = SingleThreadedExecutor()
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._spin, name='ros-executor', daemon=True)
+
+    def _spin(self):
+        while not self._stop.is_set():
+            self.ros.spin_once(timeout_sec=0.05)
+
+    def add_node(self, node):
+        self.ros.add_node(node)
+        self._thread.start()
+
+    def spin_once(self, timeout_sec=None):
+        self.frame()
+
+    def shutdown(self, timeout_sec=None):
+        self._stop.set()
+        if self._thread.is_alive():
+            self._thread.join(timeout_sec)
+        self.ros.shutdown(timeout_sec=timeout_sec)
+
+
+def main(args=None):
+    holder = {}
+
+    def make():
+        holder['node'] = ViewerNode()
+        return holder['node']
+
+    return run(make, args,
+               executor_factory=lambda: FrameLoopExecutor(lambda: holder['node'].app.frame()),
+               on_stop=lambda node: node.close(),
+               until=lambda node: node.app.done)
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

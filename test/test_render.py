@@ -1,0 +1,272 @@
+"""Headless pixel tests of the renderer (EGL surfaceless, llvmpipe), plus its pure helpers."""
+
+import math
+
+import numpy as np
+import pytest
+
+from particle_sim.render import demo_scene as d
+from particle_sim.render import geometry as g
+from particle_sim.render.camera import OrbitCamera
+
+W, H = 200, 150
+BG = (0.1, 0.2, 0.3)
+BG8 = np.array([26, 51, 76], np.uint8)  # what GL stores for BG in an 8-bit buffer
+
+
+@pytest.fixture(scope='module')
+def gl():
+    from particle_sim.render.context import ContextError, HeadlessContext
+
+    try:
+        ctx = HeadlessContext()
+    except ContextError as e:
+        pytest.fail(f'no headless EGL context: {e}')
+    from particle_sim.render import renderer
+
+    yield renderer
+    ctx.close()
+
+
+@pytest.fixture
+def r(gl):
+    rend = gl.Renderer(W, H, gl.Options(background=BG, show_grid=False, blending=False))
+    return rend
+
+
+def camera_at(target=(0, 0, 1), distance=5.0):
+    cam = OrbitCamera()
+    cam.target = np.array(target, float)
+    cam.distance = distance
+    cam.azimuth, cam.elevation = math.radians(-90), 0.0  # from -y, x to the right, z up
+    return cam
+
+
+def draw(r, cam, segments=None, scene=(), constraints=()):
+    r.set_segments(segments if segments is not None else g.Segments.empty())
+    r.set_layer('scene', g.build_drawlist(list(scene)))
+    r.set_layer('constraints', g.build_drawlist(list(constraints)))
+    r.render(cam)
+    return r.read_pixels()
+
+
+def not_bg(img):
+    return np.any(img != BG8, axis=2)
+
+
+def test_background_value_is_what_we_compare_against(r):
+    img = draw(r, camera_at())
+    assert img.shape == (H, W, 3)
+    assert (img == BG8).all(), np.unique(img.reshape(-1, 3), axis=0)
+
+
+def test_empty_scene_is_only_background_even_with_blending(gl):
+    rend = gl.Renderer(W, H, gl.Options(background=BG, show_grid=False, blending=True,
+                                        mode='billboards'))
+    img = draw(rend, camera_at())
+    assert (img == BG8).all()
+    # The grid is the one thing an empty scene shows when it is on.
+    rend.options.show_grid = True
+    assert not_bg(draw(rend, camera_at())).sum() > 100
+
+
+def test_red_segment_is_red_where_it_projects_and_nowhere_else(r):
+    a, b = (-1.0, 0.0, 1.2), (1.0, 0.0, 0.6)
+    seg = g.Segments(np.array([a, b], np.float32), np.array([[1, 0, 0, 1]] * 2, np.float32))
+    cam = camera_at()
+    img = draw(r, cam, seg)
+    lit = not_bg(img)
+    red = (img[..., 0] > 200) & (img[..., 1] < 40) & (img[..., 2] < 40)
+    assert (lit == red).all(), 'every drawn pixel is red'
+    pa, pb = r.project(cam, [a, b])
+    length = np.linalg.norm(pb - pa)
+    assert red.sum() >= 0.9 * length, (red.sum(), length)
+    ys, xs = np.nonzero(red)
+    centres = np.column_stack([xs + 0.5, ys + 0.5])
+    # Distance of each red pixel centre from the projected segment.
+    t = np.clip((centres - pa) @ (pb - pa) / length ** 2, 0, 1)
+    dist = np.linalg.norm(centres - (pa + t[:, None] * (pb - pa)), axis=1)
+    assert dist.max() < 1.5
+    # Both ends are covered: the pixels nearest the projected end points are red.
+    for p in (pa + 0.02 * (pb - pa), pb - 0.02 * (pb - pa)):
+        x, y = int(p[0]), int(p[1])
+        assert red[y - 1:y + 2, x - 1:x + 2].any()
+
+
+def test_billboards_are_round_sprites_of_the_requested_size(r):
+    seg = g.Segments(np.array([[0, 0, 0.9], [0, 0, 1.0]], np.float32),
+                     np.array([[0, 1, 0, 1]] * 2, np.float32))
+    r.options.mode, r.options.point_size = 'billboards', 40.0
+    cam = camera_at()
+    img = draw(r, cam, seg)
+    lit = not_bg(img)
+    ys, xs = np.nonzero(lit)
+    cx, cy = r.project(cam, [(0, 0, 1.0)])[0]
+    radius = np.hypot(xs + 0.5 - cx, ys + 0.5 - cy)
+    assert radius.max() <= 20.8, 'nothing outside the disc'
+    assert abs(lit.sum() - math.pi * 20 ** 2) < 0.06 * math.pi * 20 ** 2, lit.sum()
+    # A square sprite would fill the corners of its bounding box; a disc leaves them empty.
+    for dx, dy in ((-1, -1), (1, -1), (-1, 1), (1, 1)):
+        x, y = int(cx + dx * 17), int(cy + dy * 17)
+        assert not lit[y, x]
+    assert lit[int(cy), int(cx) + 18] and lit[int(cy) + 18, int(cx)]
+    # With blending on, additive glow: brightest in the middle, fading to the rim.
+    r.options.blending = True
+    img = draw(r, cam, seg).astype(int)
+    centre, edge = img[int(cy), int(cx), 1], img[int(cy), int(cx) + 17, 1]
+    assert centre > edge + 60 > BG8[1] + 60
+
+
+def test_constraints_toggle_changes_exactly_the_constraint_pixels(r):
+    cam = camera_at(distance=6.0)
+    seg = g.Segments(np.array([[-2, 0, 2.2], [2, 0, 2.2]], np.float32),
+                     np.array([[1, 1, 1, 1]] * 2, np.float32))
+    scene = [d.marker(g.SPHERE, 'obstacles', 0, position=(1.2, 0, 1), scale=(0.8,) * 3,
+                      color=(0.4, 0.5, 0.6, 1))]
+    curve = [d.marker(g.SPHERE_LIST, 'inputs', 0, scale=(0.3,) * 3,
+                      points=[(-1.6, 0, 0.4), (-0.8, 0, 0.6)], color=(1, 0.8, 0.2, 1)),
+             d.marker(g.LINE_STRIP, 'curve', 0, points=[(-1.6, 0, 0.4), (-1.2, 0, 0.8),
+                                                         (-0.8, 0, 0.6)], color=(1, 0, 1, 1))]
+    r.options.show_constraints = True
+    on = draw(r, cam, seg, scene, curve)
+    r.options.show_constraints = False
+    off = draw(r, cam, seg, scene, curve)
+    r.options.show_constraints = True
+    alone = draw(r, cam, None, (), curve)
+    changed = np.any(on != off, axis=2)
+    constraint_pixels = not_bg(alone)
+    assert constraint_pixels.sum() > 100
+    assert (changed == constraint_pixels).all()
+    assert not_bg(off).sum() > 200, 'the rest of the scene is still drawn'
+
+
+def test_obstacle_sphere_is_shaded_darker_at_its_rim(r):
+    cam = camera_at(target=(0, 0, 1), distance=4.0)
+    sphere = d.marker(g.SPHERE, 'obstacles', 0, position=(0, 0, 1), scale=(1.2,) * 3,
+                      color=(0.5, 0.6, 0.8, 1))
+    img = draw(r, cam, None, [sphere]).astype(float)
+    lum = img @ np.array([0.3, 0.59, 0.11])
+    cx, cy = r.project(cam, [(0, 0, 1)])[0]
+    edge = r.project(cam, [(0.6, 0, 1)])[0][0] - cx  # silhouette radius [px]
+    lit = not_bg(img.astype(np.uint8))
+    assert abs(lit.sum() - math.pi * edge ** 2) < 0.08 * math.pi * edge ** 2
+    centre = lum[int(cy) - 2:int(cy) + 3, int(cx) - 2:int(cx) + 3].mean()
+    for dx, dy in ((-1, 0), (1, 0), (0, 1), (0, -1)):
+        x, y = int(cx + dx * 0.93 * edge), int(cy + dy * 0.93 * edge)
+        rim = lum[y, x]
+        assert rim < 0.7 * centre, (dx, dy, rim, centre)
+        assert lit[y, x] and rim > 0.25 * centre, 'the rim is still the lit sphere'
+
+
+def test_window_blit_target_matches_fbo_read(gl, r):
+    # Blitting into a second FBO (what the window does with framebuffer 0) copies pixels 1:1.
+    from OpenGL import GL
+
+    img = draw(r, camera_at(), g.segments_from_markers(d.segment_markers(500)), d.scene_markers())
+    fbo, rb = GL.glGenFramebuffers(1), GL.glGenRenderbuffers(1)
+    GL.glBindRenderbuffer(GL.GL_RENDERBUFFER, rb)
+    GL.glRenderbufferStorage(GL.GL_RENDERBUFFER, GL.GL_RGBA8, W, H)
+    GL.glBindFramebuffer(GL.GL_FRAMEBUFFER, fbo)
+    GL.glFramebufferRenderbuffer(GL.GL_FRAMEBUFFER, GL.GL_COLOR_ATTACHMENT0,
+                                 GL.GL_RENDERBUFFER, rb)
+    r.blit(W, H, target=fbo)
+    GL.glBindFramebuffer(GL.GL_READ_FRAMEBUFFER, fbo)
+    data = GL.glReadPixels(0, 0, W, H, GL.GL_RGB, GL.GL_UNSIGNED_BYTE)
+    copy = np.frombuffer(data, np.uint8).reshape(H, W, 3)[::-1]
+    assert (copy == img).all()
+    GL.glDeleteFramebuffers(1, [fbo])
+    GL.glDeleteRenderbuffers(1, [rb])
+
+
+def test_png_rows_are_top_first(r, tmp_path):
+    from PIL import Image
+
+    from particle_sim.render.png import save_png
+
+    # A sphere high in the view: the top half of the PNG has it, the bottom half does not.
+    cam = camera_at(target=(0, 0, 1))
+    high = d.marker(g.SPHERE, 'o', 0, position=(0, 0, 1.9), scale=(0.5,) * 3)
+    path = save_png(str(tmp_path / 'a.png'), draw(r, cam, None, [high]))
+    png = np.asarray(Image.open(path))
+    assert not_bg(png[:H // 2]).sum() > 50 and not_bg(png[H // 2:]).sum() == 0
+
+
+# --- pure helpers -------------------------------------------------------------------------------
+
+def test_marker_store_follows_add_delete_deleteall():
+    st = g.MarkerStore()
+    st.apply([d.marker(g.SPHERE, 'a', 1), d.marker(g.SPHERE, 'a', 2),
+              d.marker(g.SPHERE, 'b', 1, frame_id='odom')])
+    kept, other = st.visible('map')
+    assert [(m.ns, m.id) for m in kept] == [('a', 1), ('a', 2)] and other == ['odom']
+    st.apply([d.marker(g.SPHERE, 'a', 1, action=g.DELETE)])
+    assert list(st.markers) == [('a', 2), ('b', 1)]
+    st.apply([d.marker(0, action=g.DELETEALL), d.marker(g.CUBE, 'c', 0)])
+    assert list(st.markers) == [('c', 0)]
+
+
+def test_drawlist_shapes_lines_and_poses():
+    q = (0, 0, math.sin(math.pi / 4), math.cos(math.pi / 4))  # 90 degrees about z
+    dl = g.build_drawlist([
+        d.marker(g.LINE_STRIP, points=[(0, 0, 0), (1, 0, 0), (1, 1, 0)], position=(0, 0, 5),
+                 orientation=q),
+        d.marker(g.SPHERE_LIST, points=[(1, 2, 3), (4, 5, 6)], scale=(0.2, 0.2, 0.2),
+                 colors=[(1, 0, 0, 1), (0, 1, 0, 1)]),
+        d.marker(g.ARROW, points=[(0, 0, 0), (0, 0, 2)], scale=(0.1, 0.2, 0.5)),
+    ])
+    # The strip becomes 2 line pairs, rotated by q and moved up by 5.
+    np.testing.assert_allclose(dl.line_points, [[0, 0, 5], [0, 1, 5], [0, 1, 5], [-1, 1, 5]],
+                               atol=1e-6)
+    spheres = dl.instances['sphere']
+    np.testing.assert_allclose(spheres[:, 12:15], [[1, 2, 3], [4, 5, 6]])
+    np.testing.assert_allclose(spheres[:, 0], [0.2, 0.2])
+    np.testing.assert_allclose(spheres[:, 16:20], [[1, 0, 0, 1], [0, 1, 0, 1]])
+    # Arrow: a shaft of length 1.5 centred at z 0.75 and a 0.5 head centred at z 1.75.
+    np.testing.assert_allclose(dl.instances['cylinder'][0, 12:15], [0, 0, 0.75], atol=1e-6)
+    np.testing.assert_allclose(dl.instances['cylinder'][0, 8:11], [0, 0, 1.5], atol=1e-6)
+    np.testing.assert_allclose(dl.instances['cone'][0, 12:15], [0, 0, 1.75], atol=1e-6)
+    lo, hi = dl.bounds()
+    assert np.all(lo <= [-1, 0, 0]) and np.all(hi >= [4.09, 5.09, 6.09])
+
+
+def test_segments_concatenate_line_lists_in_id_order():
+    m1 = d.marker(g.LINE_LIST, 'segments', 1, points=[(1, 1, 1), (2, 2, 2)], color=(0, 1, 0, 1))
+    m0 = d.marker(g.LINE_LIST, 'segments', 0, points=[(0, 0, 0), (0, 0, 1)],
+                  colors=[(1, 0, 0, 0.5), (1, 0, 0, 1)])
+    seg = g.segments_from_markers([m1, m0])
+    assert seg.count == 2
+    np.testing.assert_allclose(seg.points[[1, 3]], [[0, 0, 1], [2, 2, 2]])
+    np.testing.assert_allclose(seg.colors[:, 1], [0, 0, 1, 1])
+
+
+def test_camera_z_up_orbit_limits_and_framing():
+    cam = camera_at()
+    mvp = cam.projection(1.0) @ cam.view()
+    above = mvp @ np.array([0, 0, 2, 1.0])
+    assert above[1] / above[3] > 0.1, 'a point above the target is drawn above the centre'
+    cam.orbit(0, 10_000)
+    assert cam.elevation == pytest.approx(math.radians(89))
+    cam.frame((-3, -1, 0), (3, 1, 3), aspect=16 / 9)
+    np.testing.assert_allclose(cam.target, (0, 0, 1.5))
+    corners = np.array([(x, y, z, 1) for x in (-3, 3) for y in (-1, 1) for z in (0, 3)], float)
+    clip = corners @ (cam.projection(16 / 9) @ cam.view()).T
+    ndc = clip[:, :3] / clip[:, 3:]
+    assert np.abs(ndc[:, :2]).max() <= 1.0, 'the framed box is inside the view'
+    cam.reset()
+    assert cam.distance > 0 and cam.eye[2] > cam.target[2]
+    # From the default oblique view too, and the view is not needlessly far away.
+    cam.frame((-3, -1, 0), (3, 1, 3), aspect=16 / 9)
+    clip = corners @ (cam.projection(16 / 9) @ cam.view()).T
+    ndc = clip[:, :3] / clip[:, 3:]
+    assert 0.5 < np.abs(ndc[:, :2]).max() <= 1.0
+
+
+def test_parse_color():
+    from particle_sim.render.colors import parse_color
+
+    assert parse_color('#ff8000') == pytest.approx((1.0, 128 / 255, 0.0))
+    assert parse_color('0.1, 0.2, 0.3') == pytest.approx((0.1, 0.2, 0.3))
+    assert parse_color('255,0,0') == pytest.approx((1, 0, 0))
+    for bad in ('#12', 'red', '1,2', '0,0,300'):
+        with pytest.raises(ValueError):
+            parse_color(bad)
