@@ -83,7 +83,8 @@ def node_commands(args, exe_dir):
               '-p', f'headless:={str(args.headless).lower()}',
               '-p', f'output_dir:={os.path.abspath(args.frames)}']
     if args.headless:
-        viewer += ['-p', f'duration:={float(args.duration)}']
+        # 5 frames a second make a smooth animation; the duration ends the viewer, then the demo
+        viewer += ['-p', f'duration:={float(args.duration)}', '-p', 'frame_interval:=0.2']
     if args.shards > 1:
         topics = ','.join(f"'/shard{i}/particles/segments'" for i in range(args.shards))
         viewer += ['-p', f'segment_topics:=[{topics}]',
