@@ -1,0 +1,307 @@
+"""Frames per second between processes: the Fast DDS profile and the simulator, end to end.
+
+``python -m particle_sim.bench_rate transport`` sends 8 MB (and 24 MB) MarkerArray frames,
+reliable, from one process to another, under each DDS configuration (the shipped XML profile,
+Fast DDS defaults, ``FASTDDS_BUILTIN_TRANSPORTS=LARGE_DATA``), and prints frames/s and loss.
+
+``python -m particle_sim.bench_rate e2e`` starts the ``simulator`` node at 100k particles and
+60 Hz, then 300k, and counts the ``particles/segments`` frames another process receives.
+
+Each measurement runs in a private ``ROS_DOMAIN_ID`` with localhost discovery.
+"""
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import time
+
+import numpy as np
+
+from particle_sim.dds import config_path
+
+TOPIC = 'particles/segments'
+
+
+def _setup_env(config):
+    """Apply one DDS configuration to this process before rclpy starts."""
+    if config in ('xml', 'xml_async'):
+        from particle_sim.dds import apply_fastdds_profile
+
+        apply_fastdds_profile()
+        if config == 'xml_async':
+            os.environ['RMW_FASTRTPS_PUBLICATION_MODE'] = 'ASYNCHRONOUS'
+    elif config == 'large_data':
+        os.environ['FASTDDS_BUILTIN_TRANSPORTS'] = 'LARGE_DATA'
+
+
+def _qos():
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+
+    return QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE)
+
+
+def role_count(args):
+    """Subscriber: count frames for ``--seconds`` after the first, print one JSON line."""
+    _setup_env(args.config)
+    import rclpy
+    from diagnostic_msgs.msg import DiagnosticArray
+    from visualization_msgs.msg import MarkerArray
+
+    from particle_sim.markers import decode_marker_array
+
+    rclpy.init()
+    node = rclpy.create_node('bench_counter')
+    stamps = []
+
+    def on_msg(buf):
+        m = decode_marker_array(buf)[0]
+        stamps.append((time.monotonic(), m.stamp_sec, m.stamp_nanosec, len(buf)))
+
+    node.create_subscription(MarkerArray, TOPIC, on_msg, _qos(), raw=True)
+    diag = {}
+    rates = []
+
+    def on_diag(msg):
+        for st in msg.status:
+            if st.name.startswith('/simulator'):
+                diag.clear()
+                diag.update({kv.key: kv.value for kv in st.values})
+                if stamps:  # only windows while frames flow
+                    rates.append(float(diag.get('step_rate_hz', 'nan')))
+
+    node.create_subscription(DiagnosticArray, '/diagnostics', on_diag, 10)
+    print('ready', flush=True)
+    deadline = time.monotonic() + args.timeout
+    while rclpy.ok() and time.monotonic() < deadline:
+        rclpy.spin_once(node, timeout_sec=0.05)
+        if stamps and stamps[-1][0] - stamps[0][0] >= args.seconds:
+            break
+    t = np.array([s[0] for s in stamps])
+    seq = np.array([s[1] for s in stamps])
+    out = {'frames': len(stamps), 'diagnostics': diag, 'step_rates': rates[1:]}
+    if len(stamps) > 1:
+        span = t[-1] - t[0]
+        out.update(hz=(len(t) - 1) / span, seconds=span, bytes=stamps[-1][3],
+                   seq_span=int(seq[-1] - seq[0]) + 1)
+    print(json.dumps(out), flush=True)
+    node.destroy_node()
+    rclpy.shutdown()
+
+
+def role_blast(args):
+    """Publisher: send ``--mb``-sized frames as fast as possible (or at ``--rate``)."""
+    _setup_env(args.config)
+    import rclpy
+    from visualization_msgs.msg import MarkerArray
+
+    from particle_sim.markers import encode_segments
+
+    rclpy.init()
+    node = rclpy.create_node('bench_blaster')
+    pub = node.create_publisher(MarkerArray, TOPIC, _qos())
+    n = int(args.mb * 1e6 / 80)  # 80 bytes per segment: 2 points and 2 colours
+    seg = np.random.default_rng(0).standard_normal((n, 2, 3))
+    col = np.ones((n, 2, 4), np.float32)
+    while pub.get_subscription_count() == 0:
+        rclpy.spin_once(node, timeout_sec=0.05)
+    period = 1.0 / args.rate if args.rate > 0 else 0.0
+    t_end = time.monotonic() + args.seconds
+    seq = 0
+    sent_t0 = time.monotonic()
+    next_t = sent_t0
+    while time.monotonic() < t_end:
+        seq += 1
+        pub.publish(encode_segments(seg, col, stamp=(seq, 0)))
+        if period:
+            next_t += period
+            time.sleep(max(0.0, next_t - time.monotonic()))
+    print(json.dumps({'sent': seq, 'sent_hz': seq / (time.monotonic() - sent_t0)}), flush=True)
+    node.destroy_node()
+    rclpy.shutdown()
+
+
+def role_storm(args):
+    """Publish PointStamped emitter setpoints at ``--rate`` Hz (pre-serialized bytes)."""
+    _setup_env(args.config)
+    import rclpy
+    from geometry_msgs.msg import PointStamped
+    from rclpy.serialization import serialize_message
+
+    rclpy.init()
+    node = rclpy.create_node('bench_storm')
+    pub = node.create_publisher(PointStamped, 'setpoints/emitter', 10)
+    while pub.get_subscription_count() == 0:
+        rclpy.spin_once(node, timeout_sec=0.05)
+    msgs = []
+    for k in range(100):
+        m = PointStamped()
+        m.header.frame_id = 'map'
+        m.point.x, m.point.z = -3.0 + 0.01 * k, 0.3
+        msgs.append(serialize_message(m))
+    period = 1.0 / args.rate
+    t0 = time.monotonic()
+    sent = 0
+    while time.monotonic() - t0 < args.seconds:
+        # Send in bursts of 10 to keep the loop's own overhead low.
+        for _ in range(10):
+            pub.publish(msgs[sent % 100])
+            sent += 1
+        wait = t0 + sent * period - time.monotonic()
+        if wait > 0:
+            time.sleep(wait)
+    print(json.dumps({'sent': sent, 'sent_hz': sent / (time.monotonic() - t0)}), flush=True)
+    node.destroy_node()
+    rclpy.shutdown()
+
+
+def storm(args):
+    """The simulator's step rate without and with a setpoint storm on setpoints/emitter."""
+    domain = 180 + os.getpid() % 10
+    bin_dir = os.path.dirname(sys.executable)
+    for rate in (0.0, args.storm_rate):
+        sim = subprocess.Popen(
+            [os.path.join(bin_dir, 'simulator'), '--ros-args', '--params-file',
+             config_path('params.yaml'), '-p', f'particle_count:={args.count}', '-p',
+             f'step_rate:={args.rate}'],
+            env=_env(domain), stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        storm_proc = None
+        try:
+            sub = _counter(domain, 'xml', args.seconds, args.seconds + 60)
+            if rate:
+                storm_proc = subprocess.Popen(
+                    [sys.executable, '-m', 'particle_sim.bench_rate', 'blow', '--rate',
+                     str(rate), '--seconds', str(args.seconds + 8)],
+                    env=_env(domain), stdout=subprocess.PIPE, text=True)
+            got = _result(sub, args.seconds + 90)
+            sent = _result(storm_proc, 60) if storm_proc else {'sent_hz': 0.0}
+        finally:
+            sim.terminate()
+            sim.wait(10)
+        steps = got['step_rates']
+        step_hz = float(np.median(steps)) if steps else float('nan')
+        d = got['diagnostics']
+        print(f'{args.count:7d} particles, storm {sent["sent_hz"]:7.0f} msg/s: stepped '
+              f'{step_hz:6.1f} Hz (median of {len(steps)} diagnostics windows), received '
+              f'{got.get("hz", 0):5.1f} Hz; last window: {d.get("setpoints_per_s")} setpoints/s'
+              f' taken, step {d.get("step_ms")} ms, encode {d.get("encode_ms")} ms, publish '
+              f'{d.get("publish_ms")} ms, dropped {d.get("dropped_steps")}', flush=True)
+        domain += 1
+
+
+def _env(domain):
+    env = dict(os.environ)
+    for name in ('FASTRTPS_DEFAULT_PROFILES_FILE', 'FASTDDS_DEFAULT_PROFILES_FILE',
+                 'FASTDDS_BUILTIN_TRANSPORTS'):
+        env.pop(name, None)
+    # LOCALHOST unless the caller chose a range (SUBNET checks discovery over UDP too).
+    env.update(ROS_DOMAIN_ID=str(domain), PYTHONUNBUFFERED='1',
+               ROS_AUTOMATIC_DISCOVERY_RANGE=os.environ.get('ROS_AUTOMATIC_DISCOVERY_RANGE',
+                                                            'LOCALHOST'))
+    return env
+
+
+def _counter(domain, config, seconds, timeout):
+    p = subprocess.Popen([sys.executable, '-m', 'particle_sim.bench_rate', 'count',
+                          '--config', config, '--seconds', str(seconds),
+                          '--timeout', str(timeout)],
+                         env=_env(domain), stdout=subprocess.PIPE, text=True)
+    assert p.stdout.readline().strip() == 'ready'
+    return p
+
+
+def _result(p, timeout):
+    out, _ = p.communicate(timeout=timeout)
+    return json.loads(out.strip().splitlines()[-1])
+
+
+def transport(args):
+    """8 MB and 24 MB frames under each DDS configuration."""
+    rows = []
+    domain = 150 + os.getpid() % 40
+    for mb in args.sizes:
+        for config in args.configs:
+            sub = _counter(domain, config, args.seconds, args.seconds + 30)
+            pub = subprocess.Popen(
+                [sys.executable, '-m', 'particle_sim.bench_rate', 'blast', '--config', config,
+                 '--mb', str(mb), '--seconds', str(args.seconds + 4), '--rate', str(args.rate)],
+                env=_env(domain), stdout=subprocess.PIPE, text=True)
+            sent = _result(pub, args.seconds + 60)
+            got = _result(sub, 60)
+            got.update(sent)
+            hz = got.get('hz', 0.0)
+            lost = 1 - got['frames'] / max(got.get('seq_span', 1), 1)
+            rows.append((mb, config, hz, lost, got))
+            print(f'{mb:5.1f} MB  {config:10s}  received {hz:6.1f} Hz  sent {sent["sent_hz"]:6.1f}'
+                  f' Hz  lost {100 * lost:5.1f} % of frames in the window', flush=True)
+            domain += 1
+    return rows
+
+
+def e2e(args):
+    """The simulator at each particle count; a counter process reports frames/s."""
+    bin_dir = os.path.dirname(sys.executable)
+    domain = 190 + os.getpid() % 10
+    for count in args.counts:
+        sim = subprocess.Popen(
+            [os.path.join(bin_dir, 'simulator'), '--ros-args', '--params-file', config_path(
+                'params.yaml'), '-p', f'particle_count:={count}', '-p',
+             f'step_rate:={args.rate}', '-p', f'backend:={args.backend}'],
+            env=_env(domain), stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        try:
+            sub = _counter(domain, 'xml', args.seconds, args.seconds + 60)
+            got = _result(sub, args.seconds + 90)
+        finally:
+            sim.terminate()
+            sim.wait(10)
+        print(f'{count:8d} particles at step_rate {args.rate:.0f}: received '
+              f'{got.get("hz", 0):6.1f} Hz, {got.get("bytes", 0) / 1e6:5.1f} MB per frame, '
+              f'{got["frames"]} frames in {got.get("seconds", 0):.1f} s', flush=True)
+        d = got['diagnostics']
+        if d:
+            print(f'    simulator: {d.get("step_rate_hz")} Hz stepped, step {d.get("step_ms")} ms,'
+                  f' colour+encode {d.get("encode_ms")} ms, publish {d.get("publish_ms")} ms,'
+                  f' backend {d.get("backend")}, dropped {d.get("dropped_steps_total")}',
+                  flush=True)
+        domain += 1
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    sub = ap.add_subparsers(dest='cmd', required=True)
+    c = sub.add_parser('count')
+    c.add_argument('--config', default='xml')
+    c.add_argument('--seconds', type=float, default=5.0)
+    c.add_argument('--timeout', type=float, default=60.0)
+    b = sub.add_parser('blast')
+    b.add_argument('--config', default='xml')
+    b.add_argument('--mb', type=float, default=8.0)
+    b.add_argument('--seconds', type=float, default=8.0)
+    b.add_argument('--rate', type=float, default=0.0)
+    t = sub.add_parser('transport')
+    t.add_argument('--sizes', type=float, nargs='+', default=[8.0, 24.0])
+    t.add_argument('--configs', nargs='+', default=['xml', 'default', 'large_data'])
+    t.add_argument('--seconds', type=float, default=5.0)
+    t.add_argument('--rate', type=float, default=60.0, help='publish rate [Hz]; 0 = flat out')
+    w = sub.add_parser('blow')
+    w.add_argument('--config', default='xml')
+    w.add_argument('--rate', type=float, default=10_000.0)
+    w.add_argument('--seconds', type=float, default=10.0)
+    s = sub.add_parser('storm')
+    s.add_argument('--count', type=int, default=20_000)
+    s.add_argument('--rate', type=float, default=60.0)
+    s.add_argument('--storm-rate', type=float, default=10_000.0)
+    s.add_argument('--seconds', type=float, default=8.0)
+    e = sub.add_parser('e2e')
+    e.add_argument('--counts', type=int, nargs='+', default=[100_000, 300_000])
+    e.add_argument('--rate', type=float, default=60.0)
+    e.add_argument('--seconds', type=float, default=8.0)
+    e.add_argument('--backend', default='auto')
+    args = ap.parse_args(argv)
+    {'count': role_count, 'blast': role_blast, 'blow': role_storm, 'storm': storm,
+     'transport': transport, 'e2e': e2e}[args.cmd](args)
+
+
+if __name__ == '__main__':
+    main()

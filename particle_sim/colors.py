@@ -1,0 +1,92 @@
+"""Per-particle segment colours: a value per particle through a colour ramp, tail dimmer than head.
+
+No ROS imports. ``color_mode`` picks the value: ``age`` (share of the lifetime used), ``speed``
+(|v| against ``speed_scale``), ``mass`` (against the new-particle mass range) or ``uniform``.
+"""
+
+import numpy as np
+
+COLOR_MODES = ('age', 'speed', 'mass', 'uniform')
+
+# Fire ramp from 0 (new, fast or light) to 1 (old, slow or heavy): white-yellow to deep red.
+_RAMP_KEYS = np.array([
+    [1.00, 1.00, 0.85],
+    [1.00, 0.85, 0.25],
+    [1.00, 0.45, 0.05],
+    [0.80, 0.10, 0.05],
+    [0.35, 0.05, 0.25],
+], dtype=np.float32)
+LUT_SIZE = 256
+_LUT = np.stack([np.interp(np.linspace(0, 1, LUT_SIZE), np.linspace(0, 1, len(_RAMP_KEYS)),
+                           _RAMP_KEYS[:, c]) for c in range(3)], axis=1).astype(np.float32)
+
+UNIFORM_RGB = (0.35, 0.75, 1.0)
+TAIL_RGB = 0.35  # tail brightness as a share of the head's, for the motion-blur look
+TAIL_ALPHA = 0.15
+HEAD_ALPHA = 1.0
+
+
+def _pair(rgb):
+    """(..., 2, 4) tail and head RGBA for head colours rgb (..., 3)."""
+    rgb = np.asarray(rgb, np.float32)
+    out = np.empty(rgb.shape[:-1] + (2, 4), np.float32)
+    out[..., 1, :3] = rgb
+    out[..., 1, 3] = HEAD_ALPHA
+    out[..., 0, :3] = rgb * np.float32(TAIL_RGB)
+    out[..., 0, 3] = TAIL_ALPHA
+    return out
+
+
+_LUT2 = _pair(_LUT)  # (LUT_SIZE, 2, 4): one gather gives both ends of a segment
+_UNIFORM2 = _pair(UNIFORM_RGB)
+
+
+def lut_index(t):
+    """LUT rows (N,) intp for values t (N,) in [0, 1] (clipped; NaN counts as 0)."""
+    t = np.nan_to_num(np.asarray(t, dtype=np.float32), nan=0.0, posinf=1.0, neginf=0.0)
+    np.clip(t, 0.0, 1.0, out=t)
+    t *= LUT_SIZE - 1
+    t += 0.5
+    return t.astype(np.intp)
+
+
+def ramp(t):
+    """Head RGB (N, 3) float32 for values t (N,) in [0, 1]."""
+    return _LUT[lut_index(t)]
+
+
+def color_value(mode, age=None, life=None, v=None, m=None, speed_scale=8.0,
+                mass_range=(0.7, 1.3)):
+    """The ramp input (N,) in [0, 1] for ``mode``; None for ``uniform``.
+
+    ``age``/``life`` (N,) int steps since spawn / steps left; ``v`` (N, 3) [m/s]; ``m`` (N,)
+    [kg]; ``speed_scale`` [m/s] maps to 1; ``mass_range`` (lo, hi) [kg] maps to 0..1.
+    """
+    if mode == 'age':
+        age = np.asarray(age, dtype=np.float32)
+        total = age + np.asarray(life, dtype=np.float32)
+        return age / np.maximum(total, 1.0)
+    if mode == 'speed':
+        v = np.asarray(v, dtype=np.float32)
+        return np.sqrt(np.einsum('ij,ij->i', v, v)) / np.float32(speed_scale)
+    if mode == 'mass':
+        lo, hi = mass_range
+        return (np.asarray(m, dtype=np.float32) - lo) / max(hi - lo, 1e-9)
+    if mode == 'uniform':
+        return None
+    raise ValueError(f"unknown color_mode '{mode}'; use one of {', '.join(COLOR_MODES)}")
+
+
+def segment_colors(mode, n, out=None, **values):
+    """RGBA (N, 2, 4) float32: ``[:, 0]`` the dim tail, ``[:, 1]`` the head.
+
+    ``values`` are passed to :func:`color_value`. ``out`` (N, 2, 4) float32 is reused if given.
+    """
+    if out is None or out.shape != (n, 2, 4):
+        out = np.empty((n, 2, 4), np.float32)
+    t = color_value(mode, **values)
+    if t is None:
+        out[:] = _UNIFORM2
+    else:
+        np.take(_LUT2, lut_index(t), axis=0, out=out)
+    return out

@@ -1,0 +1,304 @@
+"""The ``simulator`` node: steps the physics core at ``step_rate`` and publishes what viewers need.
+
+A dedicated thread steps on the steady clock, encodes ``particles/segments`` straight into CDR
+and publishes the bytes; the executor thread only handles parameters, setpoints and the 1 Hz
+``/diagnostics`` timer. Parameter changes and setpoints are stored as latest values and applied
+at the start of the next step, so a setpoint storm cannot queue up work for the stepper.
+"""
+
+import os
+import sys
+import threading
+import time
+
+import numpy as np
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from geometry_msgs.msg import PointStamped
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from std_msgs.msg import Float64
+from visualization_msgs.msg import MarkerArray
+
+from particle_sim import params
+from particle_sim.colors import segment_colors
+from particle_sim.markers import CodecError, encode_marker_array, encode_segments
+from particle_sim.node_main import StartupError, run
+from particle_sim.physics import ParticleSystem
+from particle_sim.scene_markers import scene_markers
+from particle_sim.setpoints import finite, parse_float64, parse_point_stamped
+from particle_sim.sim_params import SCENE_NAMES, SPECS, cross_check, to_sim_params
+
+SEGMENTS_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                          durability=DurabilityPolicy.VOLATILE)
+SCENE_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                       durability=DurabilityPolicy.TRANSIENT_LOCAL)
+SETPOINT_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+SPEED_SCALE = 8.0  # [m/s] speed shown at the top of the colour ramp
+WARN_THROTTLE = 5.0  # [s]
+# The GIL hand-over interval [s]: the stepper gets the GIL back this fast from a busy executor
+# thread (Python's default 5 ms, paid at every numpy or DDS call that releases the GIL).
+SWITCH_INTERVAL = float(os.environ.get('PARTICLE_SIM_SWITCH_INTERVAL', '0.0005'))
+SETPOINT_MIN_GAP = 0.001  # [s] setpoint callbacks closer than this are followed by a nap
+SETPOINT_KEYS = {'emitter': 'emitter_position', 'attractor': 'attractor_position',
+                 'mass': 'mass_mean'}
+
+
+class _Stats:
+    """Per-window sums written by the stepper, swapped out by the diagnostics timer."""
+
+    def __init__(self):
+        self.t0 = time.monotonic()
+        self.steps = self.respawns = self.dropped = self.setpoints = 0
+        self.step_ms = self.encode_ms = self.publish_ms = 0.0
+        self.max_ms = 0.0
+
+
+class SimulatorNode(Node):
+    """Wraps :class:`particle_sim.physics.ParticleSystem`; see docs/simulator.md."""
+
+    def __init__(self):
+        super().__init__('simulator')
+        sys.setswitchinterval(SWITCH_INTERVAL)
+        self.values = params.declare(self, SPECS)
+        self._lock = threading.Lock()
+        v = self.values
+        # Judge the start-up values with the same messages as a live set, before building.
+        params.install(self, SPECS, self.values, cross_check, self._apply)
+        try:
+            self._base = to_sim_params(v)
+            self.ps = ParticleSystem(v['particle_count'], self._base, seed=v['seed'],
+                                     backend=v['backend'])
+        except ValueError as e:
+            raise StartupError(str(e)) from None
+        self._live = dict(v)  # the values the stepper uses (set before `values` is updated)
+        self._last_setpoint = 0.0
+        self._overrides = {}  # setpoint key -> latest value, applied over the parameters
+        self._dirty = False  # parameters or setpoints changed since the last step
+        self._scene_dirty = True
+        self._colors = None
+        self._stats = _Stats()
+        self._dropped_total = 0
+        self._steps_total = 0
+
+        self.seg_pub = self.create_publisher(MarkerArray, 'particles/segments', SEGMENTS_QOS)
+        self.scene_pub = self.create_publisher(MarkerArray, 'scene/markers', SCENE_QOS)
+        self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
+        self.create_subscription(PointStamped, 'setpoints/emitter',
+                                 lambda b: self._on_point('emitter', b), SETPOINT_QOS, raw=True)
+        self.create_subscription(PointStamped, 'setpoints/attractor',
+                                 lambda b: self._on_point('attractor', b), SETPOINT_QOS,
+                                 raw=True)
+        self.create_subscription(Float64, 'setpoints/mass', self._on_mass, SETPOINT_QOS,
+                                 raw=True)
+        self.create_timer(1.0, self._publish_diagnostics)
+
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, name='simulator-step', daemon=True)
+        self._thread.start()
+        self.get_logger().info(
+            f'stepping {self.ps.count} particles at {v["step_rate"]:g} Hz, '
+            f'{len(v["obstacle_radii"])} obstacles, backend {self.ps.backend}')
+
+    # --- parameters and setpoints (executor thread) ------------------------------------------
+
+    def _apply(self, candidate, changed):
+        """On-set hook: build the new physics parameters now, so a bad mix is refused."""
+        try:
+            base = to_sim_params(candidate)
+        except ValueError as e:
+            return str(e)
+        with self._lock:
+            self._base = base
+            self._live = dict(candidate)
+            # A parameter set of a value a setpoint overrides takes over again.
+            for key, name in SETPOINT_KEYS.items():
+                if name in changed:
+                    self._overrides.pop(key, None)
+            self._dirty = True
+            if SCENE_NAMES.intersection(changed):
+                self._scene_dirty = True
+        return None
+
+    def _on_point(self, key, buf):
+        self._stats.setpoints += 1
+        try:
+            frame_id, xyz = parse_point_stamped(buf)
+        except CodecError as e:
+            self.get_logger().warn(f'setpoints/{key}: {e}', throttle_duration_sec=WARN_THROTTLE)
+            return
+        if not finite(xyz):
+            self.get_logger().warn(f'setpoints/{key}: ignoring non-finite point {xyz}',
+                                   throttle_duration_sec=WARN_THROTTLE)
+            return
+        ours = self._live['frame_id']
+        if frame_id and frame_id != ours:
+            self.get_logger().warn(
+                f"setpoints/{key}: frame '{frame_id}' taken as '{ours}' "
+                '(no TF lookup)', throttle_duration_sec=WARN_THROTTLE)
+        with self._lock:
+            self._overrides[key] = np.array(xyz)
+            self._dirty = self._scene_dirty = True
+        self._pace_setpoints()
+
+    def _on_mass(self, buf):
+        self._stats.setpoints += 1
+        try:
+            mass = parse_float64(buf)
+        except CodecError as e:
+            self.get_logger().warn(f'setpoints/mass: {e}', throttle_duration_sec=WARN_THROTTLE)
+            return
+        if not (np.isfinite(mass) and mass > 0):
+            self.get_logger().warn(f'setpoints/mass: ignoring {mass} (need finite and > 0)',
+                                   throttle_duration_sec=WARN_THROTTLE)
+            return
+        with self._lock:
+            self._overrides['mass'] = mass
+            self._dirty = True
+        self._pace_setpoints()
+
+    def _pace_setpoints(self):
+        """In a storm (> 1 kHz) nap after each setpoint: only the latest matters, and the nap
+        frees the GIL and a core for the stepper. Ordinary rates never wait."""
+        now = time.monotonic()
+        if now - self._last_setpoint < SETPOINT_MIN_GAP:
+            time.sleep(SETPOINT_MIN_GAP)
+        self._last_setpoint = now
+
+    # --- stepping (stepper thread) -----------------------------------------------------------
+
+    def _sync(self):
+        """Apply the latest parameters and setpoints; returns whether the scene changed."""
+        with self._lock:
+            if not self._dirty and not self._scene_dirty:
+                return False
+            base, over = self._base, dict(self._overrides)
+            scene, self._dirty, self._scene_dirty = self._scene_dirty, False, False
+        changes = {}
+        if 'emitter' in over:
+            changes['emitter'] = over['emitter']
+        if 'attractor' in over:
+            changes['attractor'] = over['attractor']
+        if 'mass' in over:
+            changes['mass_mean'] = over['mass']
+        self.ps.params = base.replace(**changes) if changes else base
+        n = self._live['particle_count']
+        if n != self.ps.count:
+            self.ps.resize(n)
+        return scene
+
+    def _stamp(self):
+        t = self.get_clock().now().seconds_nanoseconds()
+        return int(t[0]), int(t[1])
+
+    def _step_once(self):
+        t0 = time.perf_counter()
+        scene = self._sync()
+        ps = self.ps
+        stamp = self._stamp()
+        ps.step()
+        t1 = time.perf_counter()
+        p = ps.params
+        v = self._live
+        listening = self.seg_pub.get_subscription_count() > 0  # nobody: skip 8 MB of work
+        if listening:
+            self._colors = segment_colors(
+                v['color_mode'], ps.count, out=self._colors, age=ps.age, life=ps.life, v=ps.v,
+                m=ps.m, speed_scale=SPEED_SCALE,
+                mass_range=(p.mass_mean - p.mass_spread, p.mass_mean + p.mass_spread))
+            buf = encode_segments(ps.segments, self._colors, v['frame_id'], stamp, 'segments',
+                                  v['line_width'])
+        t2 = time.perf_counter()
+        if listening:
+            self.seg_pub.publish(buf)  # in this thread: a second one slows the numba step
+        if scene:
+            self.scene_pub.publish(encode_marker_array(scene_markers(
+                p.emitter, p.attractor, p.obstacle_centers, p.obstacle_radii, p.wind,
+                p.capture_radius, v['frame_id'], stamp, p.scene_center)))
+        t3 = time.perf_counter()
+        s = self._stats
+        s.steps += 1
+        s.respawns += ps.respawn_count
+        s.step_ms += 1e3 * (t1 - t0)
+        s.encode_ms += 1e3 * (t2 - t1)
+        s.publish_ms += 1e3 * (t3 - t2)
+        s.max_ms = max(s.max_ms, 1e3 * (t3 - t0))
+        self._steps_total += 1
+
+    def _run(self):
+        """Fixed-rate loop on the steady clock; missed periods are counted, not caught up."""
+        next_t = time.monotonic()
+        while not self._stop.is_set():
+            period = 1.0 / self._live['step_rate']
+            now = time.monotonic()
+            if now < next_t:
+                self._stop.wait(min(next_t - now, 0.1))
+                continue
+            behind = int((now - next_t) / period)
+            if behind:
+                self._stats.dropped += behind
+                self._dropped_total += behind
+                next_t += behind * period
+            next_t += period
+            if next_t - now > period:  # step_rate was lowered: do not wait out the old period
+                next_t = now + period
+            try:
+                self._step_once()
+            except Exception as e:  # noqa: BLE001 - keep stepping; report and carry on
+                self.get_logger().error(f'step failed: {e!r}', throttle_duration_sec=1.0)
+            if self._steps_total == 1:  # the first step may include JIT loading: not a drop
+                next_t = time.monotonic() + period
+
+    def stop(self):
+        """Stop the stepper thread (idempotent)."""
+        self._stop.set()
+        if self._thread.is_alive() and threading.current_thread() is not self._thread:
+            self._thread.join(timeout=5.0)
+
+    def destroy_node(self):
+        self.stop()
+        return super().destroy_node()
+
+    # --- diagnostics (executor thread) -------------------------------------------------------
+
+    def _publish_diagnostics(self):
+        s, self._stats = self._stats, _Stats()
+        elapsed = max(time.monotonic() - s.t0, 1e-9)
+        n = max(s.steps, 1)
+        rate = s.steps / elapsed
+        target = self._live['step_rate']
+        level = DiagnosticStatus.OK
+        message = f'stepping at {rate:.1f} Hz'
+        if s.dropped or rate < 0.9 * target:
+            level = DiagnosticStatus.WARN
+            message += f' (target {target:g} Hz, {s.dropped} steps dropped)'
+        kv = [
+            ('particle_count', self.ps.count),
+            ('segment_subscribers', self.seg_pub.get_subscription_count()),
+            ('step_rate_target_hz', f'{target:g}'),
+            ('step_rate_hz', f'{rate:.2f}'),
+            ('step_ms', f'{s.step_ms / n:.3f}'),
+            ('encode_ms', f'{s.encode_ms / n:.3f}'),
+            ('publish_ms', f'{s.publish_ms / n:.3f}'),
+            ('max_step_total_ms', f'{s.max_ms:.3f}'),
+            ('respawns_per_s', f'{s.respawns / elapsed:.1f}'),
+            ('setpoints_per_s', f'{s.setpoints / elapsed:.1f}'),
+            ('backend', self.ps.backend),
+            ('dropped_steps', s.dropped),
+            ('dropped_steps_total', self._dropped_total),
+            ('steps_total', self._steps_total),
+        ]
+        status = DiagnosticStatus(
+            level=level, name=f'{self.get_fully_qualified_name()}: physics',
+            message=message, hardware_id='particle_sim',
+            values=[KeyValue(key=k, value=str(x)) for k, x in kv])
+        msg = DiagnosticArray(status=[status])
+        msg.header.stamp = self.get_clock().now().to_msg()
+        self.diag_pub.publish(msg)
+
+
+def main(args=None):
+    return run(SimulatorNode, args=args, on_stop=lambda node: node.stop())
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

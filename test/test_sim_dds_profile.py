@@ -1,0 +1,34 @@
+"""The shipped Fast DDS profile: big SHM segments plus UDPv4, builtin transports off."""
+
+import xml.etree.ElementTree as ET
+
+from particle_sim.dds import apply_fastdds_profile, profile_path
+
+NS = {'f': 'http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles'}
+
+
+def test_profile_lists_shm_64mb_and_udpv4_and_disables_builtins():
+    root = ET.parse(profile_path()).getroot()
+    kinds = {d.findtext('f:transport_id', namespaces=NS): d
+             for d in root.findall('f:transport_descriptors/f:transport_descriptor', NS)}
+    types = {k: d.findtext('f:type', namespaces=NS) for k, d in kinds.items()}
+    assert sorted(types.values()) == ['SHM', 'UDPv4']
+    shm = next(d for d in kinds.values() if d.findtext('f:type', namespaces=NS) == 'SHM')
+    assert int(shm.findtext('f:segment_size', namespaces=NS)) == 64 * 1024 * 1024
+    (part,) = root.findall('f:participant', NS)
+    assert part.get('is_default_profile') == 'true'
+    assert part.findtext('f:rtps/f:useBuiltinTransports', namespaces=NS) == 'false'
+    used = [t.text for t in part.findall('f:rtps/f:userTransports/f:transport_id', NS)]
+    assert sorted(used) == sorted(kinds)
+    for kind in ('data_writer', 'data_reader'):
+        (e,) = root.findall(f'f:{kind}', NS)
+        assert e.findtext('f:historyMemoryPolicy', namespaces=NS) == 'PREALLOCATED_WITH_REALLOC'
+
+
+def test_every_executable_points_both_variables_at_it_unless_set():
+    env = {}
+    assert apply_fastdds_profile(env) == profile_path()
+    assert env['FASTRTPS_DEFAULT_PROFILES_FILE'] == env['FASTDDS_DEFAULT_PROFILES_FILE']
+    mine = {'FASTDDS_DEFAULT_PROFILES_FILE': '/my/profile.xml'}
+    assert apply_fastdds_profile(mine) is None and mine == {
+        'FASTDDS_DEFAULT_PROFILES_FILE': '/my/profile.xml'}
