@@ -1,7 +1,8 @@
 # Parameters for every node, for `--ros-args --params-file config/params.yaml`.
+# Keys match the node name in any namespace (/**/), so sharded simulators read it too.
 # Units are SI, z is up, and positions are in frame `map`.
 
-simulator:
+/**/simulator:
   ros__parameters:
     dt: 0.01666               # step length Delta [s]
     restitution: 0.6          # c: the share of normal speed kept after a bounce, in [0, 1]
@@ -30,8 +31,9 @@ simulator:
     color_mode: age           # age, speed, mass or uniform
     line_width: 0.02          # width of the drawn segments [m]
     frame_id: map             # frame of every published marker
+    paused: false             # true stops stepping; the frozen frame keeps being sent
 
-curve_animator:
+/**/curve_animator:
   ros__parameters:
     curve_file: lively.txt    # a path, or a bare name from the installed config/curves/
     t_increment: 0.005        # delta: the step in t per tick, in (0, 1]; 200 ticks per segment
@@ -41,7 +43,7 @@ curve_animator:
     frame_id: map             # frame of the setpoints and markers
     show_constraints: true    # publish input and control point spheres with the curve
 
-viewer:
+/**/viewer:
   ros__parameters:
     headless: false           # true: offscreen EGL, no display; writes PNGs (read-only)
     width: 1280               # image / initial window width [px]
@@ -63,7 +65,7 @@ viewer:
     animator_node: curve_animator     # the node the curve controls set (read-only)
     segment_topics: ['particles/segments']   # drawn together, one per shard (read-only)
 
-recorder:
+/**/recorder:
   ros__parameters:
     topics: [setpoints/emitter, setpoints/attractor, setpoints/mass, particles/segments, scene/markers, curve/markers]  # relative names resolve in the node namespace
     output: ''                # bag directory to create; '' = rosbag2_YYYY_MM_DD-HH_MM_SS (read-only)
@@ -75,7 +77,7 @@ recorder:
     max_queue_mb: 2048.0      # drop (and count) new messages while the write queue holds more [MB]
     warn_lag: 1.0             # diagnostics WARN when a message waits longer than this [s]
 
-player:
+/**/player:
   ros__parameters:
     bag: ''                   # bag directory (or give it as the first argument: player BAG)
     rate: 1.0                 # playback speed factor

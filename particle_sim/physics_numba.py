@@ -23,7 +23,7 @@ def _bounce(vx, vy, vz, nx, ny, nz, rest):
     return vx, vy, vz
 
 
-@numba.njit(parallel=True, error_model='numpy', fastmath=True, cache=True)
+@numba.njit(parallel=True, error_model='numpy', fastmath=True, nogil=True, cache=True)
 def _kernel(seg, v, m, life, flags, dt, k1, k2, wind, att, center, far2, cap2, rest,
             centers, radii, push_out, continuous):
     n = seg.shape[0]

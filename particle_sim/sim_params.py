@@ -62,6 +62,8 @@ SPECS = (
     Spec('line_width', float, 0.02, 'Width of the drawn segments (scale.x).', lo=0.0, hi=10.0,
          positive=True, units='m'),
     Spec('frame_id', str, 'map', 'Frame of every published marker.'),
+    Spec('paused', bool, False, 'Stop stepping; the last frame is republished twice a second '
+         'so viewers keep showing it.'),
 )
 
 # Parameters drawn in scene/markers: a change republishes it.

@@ -35,6 +35,7 @@ SCENE_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
 SETPOINT_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
 SPEED_SCALE = 8.0  # [m/s] speed shown at the top of the colour ramp
 WARN_THROTTLE = 5.0  # [s]
+PAUSED_REPUBLISH = 0.5  # [s] while paused, the last frame goes out this often
 # The GIL hand-over interval [s]: the stepper gets the GIL back this fast from a busy executor
 # thread (Python's default 5 ms, paid at every numpy or DDS call that releases the GIL).
 SWITCH_INTERVAL = float(os.environ.get('PARTICLE_SIM_SWITCH_INTERVAL', '0.0005'))
@@ -79,6 +80,7 @@ class SimulatorNode(Node):
         self._stats = _Stats()
         self._dropped_total = 0
         self._steps_total = 0
+        self._last_publish = 0.0
 
         self.seg_pub = self.create_publisher(MarkerArray, 'particles/segments', SEGMENTS_QOS)
         self.scene_pub = self.create_publisher(MarkerArray, 'scene/markers', SCENE_QOS)
@@ -194,8 +196,12 @@ class SimulatorNode(Node):
         t0 = time.perf_counter()
         scene = self._sync()
         ps = self.ps
+        paused = self._live['paused']
+        if paused and not scene and t0 - self._last_publish < PAUSED_REPUBLISH:
+            return
         stamp = self._stamp()
-        ps.step()
+        if not paused:
+            ps.step()
         t1 = time.perf_counter()
         p = ps.params
         v = self._live
@@ -215,6 +221,9 @@ class SimulatorNode(Node):
                 p.emitter, p.attractor, p.obstacle_centers, p.obstacle_radii, p.wind,
                 p.capture_radius, v['frame_id'], stamp, p.scene_center)))
         t3 = time.perf_counter()
+        self._last_publish = t0
+        if paused:
+            return
         s = self._stats
         s.steps += 1
         s.respawns += ps.respawn_count

@@ -166,7 +166,7 @@ def test_lively_sample_is_lively():
 
 def test_lively_emitter_weaves_past_the_obstacles():
     with open(os.path.join(REPO, 'config', 'params.yaml')) as f:
-        sim = yaml.safe_load(f)['simulator']['ros__parameters']
+        sim = yaml.safe_load(f)['/**/simulator']['ros__parameters']
     centers = np.reshape(sim['obstacle_centers'], (-1, 3))
     radii = np.asarray(sim['obstacle_radii'])
     ch = curve_file.load(config_path('curves', 'lively.txt')).channels()

@@ -54,7 +54,7 @@ def test_params_file_has_a_section_per_node_with_comments():
     path = os.path.join(REPO, 'config', 'params.yaml')
     cfg = yaml.safe_load(open(path))
     for node in ('simulator', 'curve_animator', 'viewer'):
-        assert cfg[node]['ros__parameters'], node
+        assert cfg['/**/' + node]['ros__parameters'], node
     # every parameter line carries a comment (on it or on the line above)
     lines = open(path).read().splitlines()
     for i, line in enumerate(lines):

@@ -18,7 +18,7 @@ def defaults():
 
 def test_params_yaml_covers_every_spec_and_passes_every_check():
     with open(os.path.join(REPO, 'config', 'params.yaml')) as f:
-        section = yaml.safe_load(f)['simulator']['ros__parameters']
+        section = yaml.safe_load(f)['/**/simulator']['ros__parameters']
     assert set(section) == set(BY_NAME)
     values = defaults() | section
     assert all(BY_NAME[k].check(v) is None for k, v in values.items())

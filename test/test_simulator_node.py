@@ -311,3 +311,33 @@ def test_a_bad_start_up_value_exits_with_one_clear_line(ros):
         lines = [x for x in proc.log.read().splitlines() if x.strip()]
         assert len(lines) == 1 and lines[0].startswith('simulator: error: '), lines
         assert all(w in lines[0] for w in words), lines
+
+
+def test_paused_freezes_the_particles_and_keeps_publishing(ros):
+    """`paused` stops stepping; the frozen frame keeps coming so viewers do not go stale."""
+    from rclpy.parameter import Parameter
+    from rclpy.parameter_client import AsyncParameterClient
+    from visualization_msgs.msg import MarkerArray
+
+    from particle_sim.markers import decode_marker_array
+
+    frames = []
+    ros.node.create_subscription(MarkerArray, 'particles/segments',
+                                 lambda b: frames.append(decode_marker_array(b)[0].points.copy()),
+                                 1, raw=True)
+    ros.start('simulator', '--ros-args', '-p', 'particle_count:=50', '-p', 'step_rate:=30.0')
+    ros.spin_until(lambda: len(frames) >= 2, 20, 'segments')
+    client = AsyncParameterClient(ros.node, 'simulator')
+    assert client.wait_for_services(10.0)
+    fut = client.set_parameters([Parameter('paused', value=True)])
+    ros.spin_until(fut.done, 10, 'set paused')
+    assert fut.result().results[0].successful
+    ros.spin_for(0.3)  # let in-flight frames drain
+    n = len(frames)
+    ros.spin_until(lambda: len(frames) >= n + 2, 5, 'frames while paused')
+    assert np.array_equal(frames[-1], frames[-2])  # frozen
+    fut = client.set_parameters([Parameter('paused', value=False)])
+    ros.spin_until(fut.done, 10, 'set unpaused')
+    n = len(frames)
+    ros.spin_until(lambda: len(frames) >= n + 2, 5, 'frames after resuming')
+    assert not np.array_equal(frames[-1], frames[-2])  # moving again
