@@ -13,7 +13,7 @@ import time
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from geometry_msgs.msg import PointStamped
+from geometry_msgs.msg import PointStamped, Vector3Stamped
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from std_msgs.msg import Float64
@@ -41,7 +41,7 @@ PAUSED_REPUBLISH = 0.5  # [s] while paused, the last frame goes out this often
 SWITCH_INTERVAL = float(os.environ.get('PARTICLE_SIM_SWITCH_INTERVAL', '0.0005'))
 SETPOINT_MIN_GAP = 0.001  # [s] setpoint callbacks closer than this are followed by a nap
 SETPOINT_KEYS = {'emitter': 'emitter_position', 'attractor': 'attractor_position',
-                 'mass': 'mass_mean'}
+                 'mass': 'mass_mean', 'ejection': 'ejection_velocity'}
 
 
 class _Stats:
@@ -92,6 +92,10 @@ class SimulatorNode(Node):
                                  raw=True)
         self.create_subscription(Float64, 'setpoints/mass', self._on_mass, SETPOINT_QOS,
                                  raw=True)
+        # Vector3Stamped has PointStamped's wire layout: header, then three float64.
+        self.create_subscription(Vector3Stamped, 'setpoints/ejection',
+                                 lambda b: self._on_point('ejection', b), SETPOINT_QOS,
+                                 raw=True)
         self.create_timer(1.0, self._publish_diagnostics)
 
         self._stop = threading.Event()
@@ -139,7 +143,8 @@ class SimulatorNode(Node):
                 '(no TF lookup)', throttle_duration_sec=WARN_THROTTLE)
         with self._lock:
             self._overrides[key] = np.array(xyz)
-            self._dirty = self._scene_dirty = True
+            self._dirty = True
+            self._scene_dirty |= key != 'ejection'  # the scene shows emitter and attractor
         self._pace_setpoints()
 
     def _on_mass(self, buf):
@@ -182,6 +187,8 @@ class SimulatorNode(Node):
             changes['attractor'] = over['attractor']
         if 'mass' in over:
             changes['mass_mean'] = over['mass']
+        if 'ejection' in over:
+            changes['ejection_velocity'] = over['ejection']
         self.ps.params = base.replace(**changes) if changes else base
         n = self._live['particle_count']
         if n != self.ps.count:

@@ -7,7 +7,7 @@ import time
 import numpy as np
 import pytest
 from diagnostic_msgs.msg import DiagnosticArray
-from geometry_msgs.msg import PointStamped
+from geometry_msgs.msg import PointStamped, Vector3Stamped
 from rcl_interfaces.srv import GetParameters, SetParameters, SetParametersAtomically
 from rclpy.parameter import Parameter, parameter_value_to_python
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
@@ -341,3 +341,25 @@ def test_paused_freezes_the_particles_and_keeps_publishing(ros):
     n = len(frames)
     ros.spin_until(lambda: len(frames) >= n + 2, 5, 'frames after resuming')
     assert not np.array_equal(frames[-1], frames[-2])  # moving again
+
+
+def test_ejection_setpoint_sets_the_velocity_of_new_particles(ros):
+    dt = 0.02
+    sim = Sim(ros, 'particle_count:=300', 'step_rate:=30.0', f'dt:={dt}', 'ejection_spread:=0.0',
+              'lifetime_min:=2', 'lifetime_max:=4', params_file=False)
+    pub = ros.node.create_publisher(Vector3Stamped, 'setpoints/ejection', 10)
+    ros.spin_until(lambda: pub.get_subscription_count() > 0, 10, 'setpoints/ejection match')
+    target = np.array([0.5, -1.5, 4.0])
+    msg = Vector3Stamped()
+    msg.header.frame_id = 'map'
+    msg.vector.x, msg.vector.y, msg.vector.z = (float(c) for c in target)
+    emitter = np.array([-3.0, 0.0, 0.3])
+
+    def first_step_velocities():
+        pub.publish(msg)
+        seg = segments_of(decode_marker_array(sim.frames[-1]))
+        fresh = np.all(seg[:, 0] == emitter, axis=1) & np.any(seg[:, 1] != emitter, axis=1)
+        return (seg[fresh, 1] - seg[fresh, 0]) / dt  # Euler moves x with the spawn velocity
+
+    ros.spin_until(lambda: len(v := first_step_velocities()) > 5 and
+                   np.allclose(v, target, atol=1e-9), 10, 'particles ejected at the setpoint')
