@@ -14,6 +14,7 @@ import sys
 import time
 from collections import defaultdict
 
+import numpy as np
 import pytest
 import yaml
 from mcap.reader import make_reader
@@ -307,7 +308,7 @@ def check_schedule(received, stamps, rate):
     """Receive times (ns) follow bag ``stamps`` (ns) played at ``rate``.
 
     Robust to a loaded machine (other suites run alongside): the least-delayed message anchors
-    the schedule, most messages must be within 15 ms of it and the whole span within 10 %.
+    the schedule, most messages must be within 15 ms of it and the pace within 10 %.
     Publishing all at once, or at the wrong rate, fails all three.
     """
     due = [(t - stamps[0]) / rate / 1e9 for t in stamps]
@@ -316,8 +317,9 @@ def check_schedule(received, stamps, rate):
     late = sorted(x - min(late) for x in late)
     assert late[len(late) // 2] < 0.015, f'median lateness {late[len(late) // 2]:.3f} s'
     assert late[int(len(late) * 0.8)] < 0.05, f'lateness [s]: {late}'
-    span, want = have[-1] - have[0], due[-1] - due[0]
-    assert abs(span - want) < 0.1 * want, f'played over {span:.3f} s, recorded {want:.3f} s'
+    # The pace: a least-squares slope, so one message held up at the start does not count.
+    slope = np.polyfit(due, have, 1)[0]
+    assert abs(slope - 1.0) < 0.1, f'played at {slope:.3f} x the recorded pace'
 
 
 def test_player_replays_bytes_on_schedule_with_recorded_qos(ros, tmp_path):

@@ -1,0 +1,163 @@
+"""Shard scaling: total particles per second with 1, 2 and 4 simulator processes.
+
+``python -m particle_sim.bench_shards`` starts N ``simulator`` processes as ``demo --shards N``
+does (namespace ``/shard<i>``, seed 1000+i), each with ``--per-shard`` particles and a
+``step_rate`` far above what it can reach, so each steps as fast as it can (step, colours,
+CDR encode and publish of ``particles/segments``). After a warm-up it averages every shard's
+achieved ``step_rate_hz`` from ``/diagnostics`` and prints, per N: steps/s per shard, total
+particles/s (sum of steps/s x particles) and the speed-up over one shard measured in the same
+run. ``--numba-threads`` sets ``NUMBA_NUM_THREADS`` for the shards (the kernel is parallel).
+This process subscribes to every shard's segments (raw bytes, like a viewer) and reports the
+frames it received: the simulator skips colouring and encoding while nobody subscribes, so
+``--no-subscribe`` measures the physics alone. The 1-minute load average is printed per row,
+because other work on the machine shows in these figures.
+Each configuration runs in a private ``ROS_DOMAIN_ID`` with localhost discovery.
+"""
+
+import argparse
+import os
+import platform
+import signal
+import subprocess
+import sys
+import time
+
+from particle_sim.dds import apply_fastdds_profile, config_path
+
+UNREACHABLE_RATE = 10000.0  # [Hz] the step_rate maximum: every shard runs flat out
+MS_KEYS = ('step_ms', 'encode_ms', 'publish_ms')  # per-step costs in the diagnostics
+
+
+def shard_argv(exe_dir, i, particles, backend):
+    return [os.path.join(exe_dir, 'simulator'), '--ros-args',
+            '--params-file', config_path('params.yaml'),
+            '-r', f'__ns:=/shard{i}', '-p', f'seed:={1000 + i}',
+            '-p', f'particle_count:={particles}', '-p', f'step_rate:={UNREACHABLE_RATE}',
+            '-p', f'backend:={backend}']
+
+
+def measure(shards, particles, seconds, warmup, env, backend, subscribe):
+    """{shard namespace: [step_rate_hz samples]} and {ns: received frames/s} for one N."""
+    import rclpy
+    from diagnostic_msgs.msg import DiagnosticArray
+    from rclpy.context import Context
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+    from visualization_msgs.msg import MarkerArray
+
+    exe_dir = os.path.dirname(sys.executable)
+    procs = [subprocess.Popen(shard_argv(exe_dir, i, particles, backend), env=env,
+                              stdout=subprocess.DEVNULL, stderr=subprocess.STDOUT,
+                              start_new_session=True) for i in range(shards)]
+    ctx = Context()
+    rclpy.init(context=ctx, domain_id=int(env['ROS_DOMAIN_ID']))
+    node = rclpy.create_node('bench_shards', context=ctx)
+    ex = SingleThreadedExecutor(context=ctx)
+    ex.add_node(node)
+    rates = {f'/shard{i}': [] for i in range(shards)}
+    received = {ns: 0 for ns in rates}
+    costs = {key: [] for key in MS_KEYS}
+    t_start = [None]
+
+    alive = set()
+
+    def on_diag(msg):
+        for s in msg.status:
+            ns = s.name.split('/simulator')[0]
+            alive.add(ns)
+            if ns in rates and t_start[0] is not None:
+                kv = {k.key: k.value for k in s.values}
+                rates[ns].append(float(kv['step_rate_hz']))
+                for key in MS_KEYS:
+                    costs[key].append(float(kv.get(key, 'nan')))
+
+    def on_frame(ns):
+        def cb(_buf):
+            if t_start[0] is not None:
+                received[ns] += 1
+        return cb
+
+    node.create_subscription(DiagnosticArray, '/diagnostics', on_diag, 50)
+    if subscribe:
+        qos = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE)
+        for ns in rates:
+            node.create_subscription(MarkerArray, f'{ns}/particles/segments', on_frame(ns), qos,
+                                     raw=True)
+    try:
+        # Warm up for `warmup` seconds after the last shard has reported (start-up, JIT).
+        deadline = time.monotonic() + 120
+        while not alive.issuperset(rates) and time.monotonic() < deadline:
+            ex.spin_once(timeout_sec=0.05)
+        end = time.monotonic() + warmup
+        while time.monotonic() < end:
+            ex.spin_once(timeout_sec=0.05)
+        t_start[0] = time.monotonic()
+        while time.monotonic() - t_start[0] < seconds:
+            ex.spin_once(timeout_sec=0.05)
+        elapsed = time.monotonic() - t_start[0]
+    finally:
+        for p in procs:
+            if p.poll() is None:
+                os.killpg(p.pid, signal.SIGTERM)
+        for p in procs:
+            try:
+                p.wait(10)
+            except subprocess.TimeoutExpired:
+                os.killpg(p.pid, signal.SIGKILL)
+                p.wait()
+        node.destroy_node()
+        ex.shutdown()
+        ctx.try_shutdown()
+    missing = [ns for ns, r in rates.items() if not r]
+    if missing:
+        raise RuntimeError(f'no diagnostics from {", ".join(missing)} (did they start?)')
+    mean_ms = {key: sum(v) / len(v) for key, v in costs.items()}
+    return rates, {ns: n / elapsed for ns, n in received.items()}, mean_ms
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument('--shards', type=int, nargs='+', default=[1, 2, 4])
+    ap.add_argument('--per-shard', type=int, default=100_000, help='particles per shard')
+    ap.add_argument('--seconds', type=float, default=8.0, help='measurement window [s]')
+    ap.add_argument('--warmup', type=float, default=4.0,
+                    help='settling time after every shard has reported [s]')
+    ap.add_argument('--backend', default='auto', choices=['auto', 'numpy', 'numba'])
+    ap.add_argument('--numba-threads', type=int, default=None)
+    ap.add_argument('--no-subscribe', dest='subscribe', action='store_false',
+                    help='no subscriber: the shards then skip encoding (physics only)')
+    args = ap.parse_args(argv)
+
+    env = dict(os.environ, PYTHONUNBUFFERED='1', ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
+    apply_fastdds_profile(env)
+    apply_fastdds_profile()
+    if args.numba_threads:
+        env['NUMBA_NUM_THREADS'] = str(args.numba_threads)
+    print(f'# particle_sim shard scaling, {platform.node()}, {os.cpu_count()} CPUs, '
+          f'{args.per_shard} particles per shard, backend {args.backend}, numba threads '
+          f'{args.numba_threads or "default"}, subscriber {"yes" if args.subscribe else "no"}')
+    print(f'{"shards":>6} {"particles":>10} {"steps/s per shard":>24} {"particles/s":>12} '
+          f'{"speed-up":>8}' + (f' {"rx frames/s":>12}' if args.subscribe else '')
+          + f' {"load":>5}  ms per step: physics / encode / publish')
+    base = None
+    results = {}
+    for n in args.shards:
+        env['ROS_DOMAIN_ID'] = str(150 + (os.getpid() + n) % 60)
+        rates, rx, ms = measure(n, args.per_shard, args.seconds, args.warmup, env, args.backend,
+                            args.subscribe)
+        per = [sum(r) / len(r) for r in rates.values()]
+        total = sum(per) * args.per_shard
+        base = base or total  # the first configuration (1 shard by default)
+        results[n] = total
+        line = (f'{n:>6} {n * args.per_shard:>10} {" ".join(f"{x:.1f}" for x in per):>24} '
+                f'{total:>12.3g} {total / base:>7.2f}x')
+        if args.subscribe:
+            line += f' {sum(rx.values()):>12.1f}'
+        line += (f' {os.getloadavg()[0]:>5.1f}  '
+                 + ' / '.join(f'{ms[k]:.2f}' for k in MS_KEYS))
+        print(line, flush=True)
+    return 0
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())
