@@ -188,7 +188,7 @@ class CurveAnimator(rclpy.node.Node):
 
 
 def main(args=None):
-    return run(CurveAnimator, args)
+    return run(CurveAnimator, args, large_messages=False)
 
 
 if __name__ == '__main__':

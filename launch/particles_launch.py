@@ -10,21 +10,22 @@ import os
 
 from ament_index_python.packages import get_package_share_directory
 from launch import LaunchDescription
-from launch.actions import DeclareLaunchArgument, OpaqueFunction, SetEnvironmentVariable
+from launch.actions import DeclareLaunchArgument, OpaqueFunction
 from launch.conditions import IfCondition
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
 
+PROFILE_VARS = ('FASTRTPS_DEFAULT_PROFILES_FILE', 'FASTDDS_DEFAULT_PROFILES_FILE')
 SHARED_TOPICS = ('setpoints/emitter', 'setpoints/attractor', 'setpoints/mass', 'scene/markers')
 
 
-def _profile_actions(share):
-    profile = os.path.join(share, 'config', 'fastdds_profile.xml')
-    actions = []
-    for var in ('FASTRTPS_DEFAULT_PROFILES_FILE', 'FASTDDS_DEFAULT_PROFILES_FILE'):
-        if not os.environ.get(var):
-            actions.append(SetEnvironmentVariable(var, profile))
-    return actions
+def _profile_env(share, large):
+    """The package's Fast DDS profile for one node, unless the user already set one: the big
+    shared-memory segment for the simulator (it sends the 8 MB frames), the small one else."""
+    if any(os.environ.get(v) for v in PROFILE_VARS):
+        return {}
+    name = 'fastdds_profile.xml' if large else 'fastdds_profile_small.xml'
+    return {v: os.path.join(share, 'config', name) for v in PROFILE_VARS}
 
 
 def _nodes(context, share, params):
@@ -45,16 +46,19 @@ def _nodes(context, share, params):
             remaps = [(t, '/' + t) for t in SHARED_TOPICS]
         actions.append(Node(package='particle_sim', executable='simulator', name='simulator',
                             namespace=namespace, parameters=[params, overrides],
-                            remappings=remaps, output='screen'))
+                            remappings=remaps, output='screen',
+                            additional_env=_profile_env(share, True)))
     anim = {'curve_file': curve} if curve else {}
     actions.append(Node(package='particle_sim', executable='curve_animator',
-                        name='curve_animator', parameters=[params, anim], output='screen'))
+                        name='curve_animator', parameters=[params, anim], output='screen',
+                        additional_env=_profile_env(share, False)))
     viewer = {'headless': headless}
     if shards > 1:
         viewer['segment_topics'] = [f'/shard{i}/particles/segments' for i in range(shards)]
         viewer['simulator_node'] = '/shard0/simulator'
     actions.append(Node(package='particle_sim', executable='viewer', name='viewer',
                         parameters=[params, viewer], output='screen',
+                        additional_env=_profile_env(share, False),
                         condition=IfCondition(LaunchConfiguration('use_viewer'))))
     return actions
 
@@ -73,6 +77,5 @@ def generate_launch_description():
                               description='start the viewer'),
         DeclareLaunchArgument('shards', default_value='1',
                               description='number of simulator processes'),
-        *_profile_actions(share),
         OpaqueFunction(function=_nodes, args=[share, params]),
     ])

@@ -8,7 +8,8 @@ import os
 
 # Fast DDS 2.x (Jazzy) reads the first name; 3.x (Kilted) reads the second.
 PROFILE_ENV_VARS = ('FASTRTPS_DEFAULT_PROFILES_FILE', 'FASTDDS_DEFAULT_PROFILES_FILE')
-PROFILE_NAME = 'fastdds_profile.xml'
+PROFILE_NAME = 'fastdds_profile.xml'  # 64 MB shared-memory segment: for senders of big frames
+SMALL_PROFILE_NAME = 'fastdds_profile_small.xml'  # the same transports with a 4 MB segment
 
 
 def share_dir():
@@ -32,12 +33,13 @@ def config_path(*parts):
     return os.path.join(share_dir(), 'config', *parts)
 
 
-def profile_path():
-    """Path of the shipped Fast DDS XML profile."""
-    return config_path(PROFILE_NAME)
+def profile_path(large=True):
+    """Path of the shipped Fast DDS XML profile; ``large=False`` for nodes that send only
+    small messages (a sender's segment holds what it sends, so receivers need no big one)."""
+    return config_path(PROFILE_NAME if large else SMALL_PROFILE_NAME)
 
 
-def apply_fastdds_profile(environ=None):
+def apply_fastdds_profile(environ=None, large=True):
     """Point the Fast DDS profile variables at the shipped file, unless one is already set.
 
     Returns the profile path in effect, or None when the user's own setting was kept.
@@ -46,7 +48,7 @@ def apply_fastdds_profile(environ=None):
     env = os.environ if environ is None else environ
     if any(env.get(name) for name in PROFILE_ENV_VARS):
         return None
-    path = profile_path()
+    path = profile_path(large)
     if not os.path.isfile(path):
         return None
     for name in PROFILE_ENV_VARS:

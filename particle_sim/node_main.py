@@ -11,15 +11,17 @@ class StartupError(Exception):
     """A configuration problem found while starting: printed as one line, exit status 2."""
 
 
-def run(make_node, args=None, executor_factory=None, on_stop=None, until=None):
+def run(make_node, args=None, executor_factory=None, on_stop=None, until=None,
+        large_messages=True):
     """Create the node with ``make_node()`` and spin it until SIGINT or SIGTERM.
 
     ``make_node`` may raise :class:`StartupError` (or ``ValueError``) for bad configuration; the
     message is printed without a traceback and the exit status is 2. Returns the exit status.
     ``on_stop(node)`` runs after spinning stops and before the node is destroyed.
     ``until(node)``, when given, is polled while spinning; a truthy result stops the node too.
+    ``large_messages=False`` picks the small shared-memory profile (the node sends no big frames).
     """
-    apply_fastdds_profile()
+    apply_fastdds_profile(large=large_messages)
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.signals import SignalHandlerOptions

@@ -32,3 +32,56 @@ def test_every_executable_points_both_variables_at_it_unless_set():
     mine = {'FASTDDS_DEFAULT_PROFILES_FILE': '/my/profile.xml'}
     assert apply_fastdds_profile(mine) is None and mine == {
         'FASTDDS_DEFAULT_PROFILES_FILE': '/my/profile.xml'}
+
+
+def test_small_profile_is_the_same_but_for_the_segment_size():
+    def body(path):
+        root = ET.parse(path).getroot()
+        sizes = [e for e in root.iter() if e.tag.endswith('segment_size')]
+        size = int(sizes[0].text)
+        sizes[0].text = ''
+        return size, ET.tostring(root)
+
+    big, small = body(profile_path()), body(profile_path(large=False))
+    assert (big[0], small[0]) == (64 * 2**20, 4 * 2**20)
+    assert big[1] == small[1]  # same transports and QoS, so every node talks to every other
+    env = {}
+    assert apply_fastdds_profile(env, large=False) == profile_path(large=False)
+    assert set(env.values()) == {profile_path(large=False)}
+
+
+RECEIVER = """
+import sys, time
+from particle_sim.dds import apply_fastdds_profile
+print(apply_fastdds_profile(large=False), flush=True)
+import rclpy
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from visualization_msgs.msg import MarkerArray
+rclpy.init()
+node = rclpy.create_node('small_receiver')
+sizes = []
+node.create_subscription(MarkerArray, 'particles/segments', lambda b: sizes.append(len(b)),
+                         QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE), raw=True)
+end = time.monotonic() + 40
+while len(sizes) < 5 and time.monotonic() < end:
+    rclpy.spin_once(node, timeout_sec=0.1)
+print(len(sizes), min(sizes) if sizes else 0, flush=True)
+"""
+
+
+def test_small_profile_nodes_receive_frames_bigger_than_their_segment(ros):
+    """A sender's segment holds what it sends, so a small-profile receiver (4 MB segment) still
+    gets 4.8 MB frames from the simulator (64 MB segment)."""
+    import subprocess
+    import sys
+
+    ros.start('simulator', '--ros-args', '-p', 'particle_count:=60000', '-p', 'step_rate:=10.0')
+    env = ros.env()
+    for var in ('FASTRTPS_DEFAULT_PROFILES_FILE', 'FASTDDS_DEFAULT_PROFILES_FILE'):
+        env.pop(var, None)
+    out = subprocess.run([sys.executable, '-c', RECEIVER], env=env, capture_output=True,
+                         text=True, timeout=90)
+    lines = out.stdout.split('\n')
+    assert lines[0] == profile_path(large=False), out.stderr
+    count, smallest = map(int, lines[1].split())
+    assert count == 5 and smallest > 4 * 2**20, (out.stdout, ros.logs())  # > the segment
