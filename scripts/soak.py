@@ -197,10 +197,10 @@ def main(argv=None):
 
     from particle_sim.dds import apply_fastdds_profile
 
-    apply_fastdds_profile()
     os.environ['ROS_DOMAIN_ID'] = str(args.domain)
     os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
-    env = dict(os.environ, PYTHONUNBUFFERED='1')
+    env = dict(os.environ, PYTHONUNBUFFERED='1')  # each node applies the profile that fits it
+    apply_fastdds_profile(large=False)  # this monitor only receives
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
 

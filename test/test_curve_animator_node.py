@@ -106,6 +106,16 @@ def start(ros, path, *extra):
     return proc
 
 
+def start_on_sample(ros, tmp_path):
+    """Write CURVE, start an animator on it; returns (path, Curves, Probe)."""
+    path = tmp_path / 'curve.txt'
+    path.write_text(CURVE)
+    curves = Curves(path)
+    probe = Probe(ros)
+    start(ros, path)
+    return path, curves, probe
+
+
 def point(msg):
     return np.array([msg.point.x, msg.point.y, msg.point.z])
 
@@ -130,11 +140,7 @@ def check_on_curve_and_stepping(curves, msgs, attractors, delta):
 
 
 def test_setpoints_lie_on_the_curve_and_advance_by_delta(ros, tmp_path):
-    path = tmp_path / 'curve.txt'
-    path.write_text(CURVE)
-    curves = Curves(path)
-    probe = Probe(ros)
-    start(ros, path)
+    path, curves, probe = start_on_sample(ros, tmp_path)
     msgs = probe.wait_emitter(25)
     us = check_on_curve_and_stepping(curves, msgs, probe.attractor, 0.03)
     # Each mass setpoint is the mass curve at one of the ticks' parameters.
@@ -153,11 +159,7 @@ def test_setpoints_lie_on_the_curve_and_advance_by_delta(ros, tmp_path):
 
 
 def test_t_increment_change_takes_effect_on_the_next_tick(ros, tmp_path):
-    path = tmp_path / 'curve.txt'
-    path.write_text(CURVE)
-    curves = Curves(path)
-    probe = Probe(ros)
-    start(ros, path)
+    path, curves, probe = start_on_sample(ros, tmp_path)
     probe.wait_emitter(5)
     sent = time.time()
     result = probe.set(t_increment=0.07)
@@ -189,11 +191,7 @@ def test_t_increment_change_takes_effect_on_the_next_tick(ros, tmp_path):
 
 
 def test_bad_file_at_run_time_is_rejected_and_the_old_curve_keeps_running(ros, tmp_path):
-    path = tmp_path / 'curve.txt'
-    path.write_text(CURVE)
-    curves = Curves(path)
-    probe = Probe(ros)
-    start(ros, path)
+    path, curves, probe = start_on_sample(ros, tmp_path)
     probe.wait_emitter(3)
 
     bad = tmp_path / 'bad.txt'
@@ -221,11 +219,7 @@ def test_bad_file_at_run_time_is_rejected_and_the_old_curve_keeps_running(ros, t
 
 
 def test_markers_show_inputs_controls_and_curve(ros, tmp_path):
-    path = tmp_path / 'curve.txt'
-    path.write_text(CURVE)
-    curves = Curves(path)
-    probe = Probe(ros)
-    start(ros, path)
+    path, curves, probe = start_on_sample(ros, tmp_path)
     ros.spin_until(lambda: probe.markers, 15.0, 'curve/markers')
     ma = {m.ns: m for m in probe.markers[-1].markers}
     assert probe.markers[-1].markers[0].action == Marker.DELETEALL
