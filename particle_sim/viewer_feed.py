@@ -18,6 +18,7 @@ from particle_sim.render.geometry import (
 )
 
 STALE_AFTER = 1.0  # [s] without segments before the viewer says "no data"
+STARTUP_GRACE = 5.0  # [s] before the first frame: discovery and GL set-up take a few seconds
 
 
 class Throttle:
@@ -173,15 +174,15 @@ class Feed:
         return Segments.concat(ordered), version, layers
 
     def stale_for(self):
-        """Seconds without segments once that exceeds :data:`STALE_AFTER`, else 0.
-
-        Logs (throttled) while stale and once on recovery.
+        """Seconds without segments once that exceeds :data:`STALE_AFTER` (before the first
+        frame: :data:`STARTUP_GRACE`), else 0. Logs (throttled) while stale and once on
+        recovery.
         """
         now = self.clock()
         # Arrival, not decoding, counts: bytes kept for catch_up() are data too.
         last = self.last_arrival
         since = now - (last if last is not None else self.started)
-        if since <= STALE_AFTER:
+        if since <= (STALE_AFTER if last is not None else STARTUP_GRACE):
             if self._was_stale:
                 self._was_stale = False
                 self.info(f'segments arriving again on {", ".join(self.topics)}')

@@ -73,6 +73,7 @@ def test_malformed_bytes_are_rejected_with_a_throttled_warning(feed):
 
 
 def test_no_data_is_reported_then_recovers(feed):
+    feed.on_segments('a/segments', segments_bytes(1))
     assert feed.stale_for() == 0.0
     feed.test_clock.t += 3.2
     assert feed.stale_for() == pytest.approx(3.2)
@@ -80,6 +81,15 @@ def test_no_data_is_reported_then_recovers(feed):
     feed.on_segments('a/segments', segments_bytes(1))
     assert feed.stale_for() == 0.0
     assert feed.test_logs[-1][0] == 'info' and 'again' in feed.test_logs[-1][1]
+
+
+def test_start_up_waits_longer_before_saying_no_data(feed):
+    feed.test_clock.t += 3.2  # discovery and GL set-up: not yet "no data"
+    assert feed.stale_for() == 0.0
+    assert not any('no data' in m for _, m in feed.test_logs)
+    feed.test_clock.t += 2.0
+    assert feed.stale_for() == pytest.approx(5.2)
+    assert any('no data for 5 s' in m for _, m in feed.test_logs)
 
 
 def test_scene_layers_follow_deleteall_and_skip_foreign_frames(feed):
