@@ -136,3 +136,11 @@ def ros(ros_domain):
         yield harness
     finally:
         harness.close()
+
+
+def pytest_sessionfinish(session, exitstatus):
+    """Remove the shared-memory segments of node processes the tests SIGKILLed (Fast DDS
+    leaves them in /dev/shm, which is RAM); segments still in use are kept."""
+    tool = os.path.join(BIN, 'fastdds')
+    if os.path.exists(tool):
+        subprocess.run([tool, 'shm', 'clean'], capture_output=True, timeout=60, check=False)
