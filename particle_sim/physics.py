@@ -236,9 +236,9 @@ class ParticleSystem:
 
     ``segments`` (N, 2, 3) float64 holds each particle's position before ``[:, 0]`` and after
     ``[:, 1]`` the last step, in LINE_LIST order; a particle respawned in the step has both ends
-    at its new position. Velocities are stored component-major, (3, N), which keeps numpy on
-    contiguous rows; numpy keeps positions that way too, while numba reads and writes them in
-    place in ``segments[:, 1]`` to save memory traffic. ``x`` and ``v`` are (N, 3) views.
+    at its new position. Positions and velocities are stored component-major, (3, N), which
+    keeps numpy on contiguous rows and lets numba load them as plain streams; ``x`` and ``v``
+    are (N, 3) views of that storage.
     """
 
     def __init__(self, count, params=None, seed=0, backend='auto'):
@@ -259,7 +259,6 @@ class ParticleSystem:
             backend = 'numba' if numba_available() else 'numpy'
         elif backend == 'numba' and not numba_available():
             raise ValueError('backend numba requested but numba is not installed')
-        self._x = np.ascontiguousarray(self.segments[:, 1].T) if backend == 'numpy' else None
         self.backend = backend
 
     @property
@@ -269,7 +268,7 @@ class ParticleSystem:
     @property
     def x(self):
         """Positions (N, 3) [m], a view."""
-        return self.segments[:, 1] if self._x is None else self._x.T
+        return self._x.T
 
     @property
     def v(self):
@@ -283,6 +282,7 @@ class ParticleSystem:
 
     def _alloc(self, n):
         self.segments = np.zeros((n, 2, 3))
+        self._x = np.zeros((3, n))
         self._v = np.zeros((3, n))
         self.m = np.ones(n)
         self.life = np.ones(n, dtype=np.int32)
@@ -290,7 +290,8 @@ class ParticleSystem:
         self.respawned = np.zeros(n, dtype=bool)
 
     def _arrays(self):
-        return (self.segments, self._v.T, self.m, self.life, self.born, self.respawned)
+        return (self.segments, self._x.T, self._v.T, self.m, self.life, self.born,
+                self.respawned)
 
     def resize(self, n):
         """Grow (new particles are randomized like the first frame) or shrink to the first n."""
@@ -302,7 +303,6 @@ class ParticleSystem:
         self._alloc(n)
         for new, prev in zip(self._arrays(), before):
             new[:keep] = prev[:keep]
-        self.set_backend(self.backend)
         if n > old:
             self._initialize(np.arange(old, n))
 
@@ -316,8 +316,7 @@ class ParticleSystem:
         return v, m, life
 
     def _place(self, idx, x, v, m, life, age):
-        if self._x is not None:
-            self._x[:, idx] = x.T
+        self._x[:, idx] = x.T
         self.segments[idx, 0] = x
         self.segments[idx, 1] = x
         self._v[:, idx] = v.T
@@ -344,8 +343,7 @@ class ParticleSystem:
         lifetimes (N,) [steps]; both segment ends are set to the new positions."""
         if x is not None:
             x = np.broadcast_to(np.asarray(x, dtype=np.float64), (self.count, 3))
-            if self._x is not None:
-                self._x[:] = x.T
+            self._x[:] = x.T
             self.segments[:, 0] = x
             self.segments[:, 1] = x
         if v is not None:
@@ -369,7 +367,8 @@ class ParticleSystem:
         if self.backend == 'numba':
             from particle_sim.physics_numba import step_kernel
 
-            step_kernel(self.segments, self._v, self.m, self.life, self.respawned, self.params)
+            step_kernel(self.segments, self._x, self._v, self.m, self.life, self.respawned,
+                        self.params)
         else:
             self._step_numpy()
         self.steps += 1

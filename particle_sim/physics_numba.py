@@ -24,13 +24,13 @@ def _bounce(vx, vy, vz, nx, ny, nz, rest):
 
 
 @numba.njit(parallel=True, error_model='numpy', fastmath=True, nogil=True, cache=True)
-def _kernel(seg, v, m, life, flags, dt, k1, k2, wind, att, center, far2, cap2, rest,
+def _kernel(seg, x, v, m, life, flags, dt, k1, k2, wind, att, center, far2, cap2, rest,
             centers, radii, push_out, continuous):
     n = seg.shape[0]
     ns = radii.shape[0]
     inv_dt = 1.0 / dt
     for i in numba.prange(n):
-        x0, y0, z0 = seg[i, 1, 0], seg[i, 1, 1], seg[i, 1, 2]
+        x0, y0, z0 = x[0, i], x[1, i], x[2, i]
         vx, vy, vz = v[0, i], v[1, i], v[2, i]
         mi = m[i]
         # forces into an accumulator, as in the numpy reference
@@ -92,6 +92,7 @@ def _kernel(seg, v, m, life, flags, dt, k1, k2, wind, att, center, far2, cap2, r
                         centers[j, 2] + nz * q
         seg[i, 0, 0], seg[i, 0, 1], seg[i, 0, 2] = x0, y0, z0
         seg[i, 1, 0], seg[i, 1, 1], seg[i, 1, 2] = x1, y1, z1
+        x[0, i], x[1, i], x[2, i] = x1, y1, z1
         v[0, i], v[1, i], v[2, i] = vx, vy, vz
         life[i] -= 1
         cx, cy, cz = x1 - center[0], y1 - center[1], z1 - center[2]
@@ -100,10 +101,9 @@ def _kernel(seg, v, m, life, flags, dt, k1, k2, wind, att, center, far2, cap2, r
                     or ax * ax + ay * ay + az * az < cap2)
 
 
-def step_kernel(seg, v, m, life, flags, p):
-    """One step in place: seg (N, 2, 3) with positions in seg[:, 1], v (3, N), m, life, flags
-    (N,)."""
-    _kernel(seg, v, m, life, flags, float(p.dt), float(p.k1), float(p.k2), p.wind,
+def step_kernel(seg, x, v, m, life, flags, p):
+    """One step in place: seg (N, 2, 3) written, x and v (3, N), m, life, flags (N,)."""
+    _kernel(seg, x, v, m, life, flags, float(p.dt), float(p.k1), float(p.k2), p.wind,
             p.attractor, p.scene_center, float(p.far_distance) ** 2,
             float(p.capture_radius) ** 2, float(p.restitution), p.obstacle_centers,
             p.obstacle_radii, p.collision_mode == 'push_out',
