@@ -7,7 +7,7 @@
   plus UDPv4) Fast DDS 2.14 falls back to fragmenting such samples, and reliable 8 MB frames
   crawl at under 20 Hz with most frames lost. One 64 MB shared-memory segment holds several
   whole frames, so same-host traffic is one copy per frame. UDPv4 stays listed so discovery and
-  cross-host traffic keep working. See docs/perf/simulator.md for the measurements.
+  cross-host traffic keep working. See docs/PERFORMANCE.md for the measurements.
 -->
 <profiles xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
   <transport_descriptors>
