@@ -270,3 +270,33 @@ def test_parse_color():
     for bad in ('#12', 'red', '1,2', '0,0,300'):
         with pytest.raises(ValueError):
             parse_color(bad)
+
+
+def test_cached_scene_follows_markers_camera_and_options(r):
+    """The static layers are drawn once and reused: every change must still show at once,
+    and the particles keep being drawn over (and hidden behind) the cached scene."""
+    cam = camera_at(target=(0, 0, 1), distance=4.0)
+    sphere = d.marker(g.SPHERE, 'obstacles', 0, position=(0, 0, 1), scale=(1.0,) * 3,
+                      color=(0.5, 0.6, 0.8, 1))
+    first = draw(r, cam, None, [sphere])
+    assert not_bg(first).sum() > 1000
+    r.render(cam)
+    assert np.array_equal(r.read_pixels(), first)  # reused, same pixels
+    moved = d.marker(g.SPHERE, 'obstacles', 0, position=(0.8, 0, 1), scale=(1.0,) * 3,
+                     color=(0.5, 0.6, 0.8, 1))
+    r.set_layer('scene', g.build_drawlist([moved]))
+    r.render(cam)
+    img = r.read_pixels()
+    cx = r.project(cam, [(0.8, 0, 1)])[0][0]
+    assert abs(np.nonzero(not_bg(img))[1].mean() - cx) < 2  # the sphere moved
+    cam.distance = 8.0
+    r.render(cam)
+    assert not_bg(r.read_pixels()).sum() < 0.5 * not_bg(img).sum()  # the camera moved
+    # A segment behind the cached sphere is hidden by its depth; one beside it is drawn.
+    seg = np.array([[[0.8, 2.0, 0.8], [0.8, 2.0, 1.2]], [[-1.2, 0, 0.8], [-1.2, 0, 1.2]]])
+    r.set_segments(g.Segments(seg.reshape(-1, 3), np.tile([1, 0, 0, 1], (4, 1)).astype(
+        np.float32)))
+    r.render(cam)
+    red = np.all(r.read_pixels() == (255, 0, 0), axis=2)
+    (bx, _), (sx, _) = r.project(cam, [(0.8, 0, 1), (-1.2, 0, 1)])
+    assert red[:, int(sx)].any() and not red[:, int(bx)].any()

@@ -162,16 +162,35 @@ def grid_lines(half=6, step=1.0):
     return np.asarray(pts, np.float32), np.asarray(cols, np.float32)
 
 
+def _attach(fbo, color_rb, depth_rb, width, height):
+    """(Re)allocate an RGBA8 + depth/stencil framebuffer of ``width`` x ``height``."""
+    GL.glBindRenderbuffer(GL.GL_RENDERBUFFER, color_rb)
+    GL.glRenderbufferStorage(GL.GL_RENDERBUFFER, GL.GL_RGBA8, width, height)
+    GL.glBindRenderbuffer(GL.GL_RENDERBUFFER, depth_rb)
+    GL.glRenderbufferStorage(GL.GL_RENDERBUFFER, GL.GL_DEPTH24_STENCIL8, width, height)
+    GL.glBindFramebuffer(GL.GL_FRAMEBUFFER, fbo)
+    GL.glFramebufferRenderbuffer(GL.GL_FRAMEBUFFER, GL.GL_COLOR_ATTACHMENT0,
+                                 GL.GL_RENDERBUFFER, color_rb)
+    GL.glFramebufferRenderbuffer(GL.GL_FRAMEBUFFER, GL.GL_DEPTH_STENCIL_ATTACHMENT,
+                                 GL.GL_RENDERBUFFER, depth_rb)
+    status = GL.glCheckFramebufferStatus(GL.GL_FRAMEBUFFER)
+    if status != GL.GL_FRAMEBUFFER_COMPLETE:
+        raise RuntimeError(f'framebuffer incomplete: 0x{int(status):x}')
+
+
 class Renderer:
-    """Owns the FBO, the GL programs and the uploaded geometry."""
+    """Owns the FBOs, the GL programs and the uploaded geometry."""
 
     LAYERS = ('scene', 'constraints')
 
     def __init__(self, width, height, options=None):
         self.options = options or Options()
         self.width = self.height = 0
-        self.fbo = GL.glGenFramebuffers(1)
-        self.color_rb, self.depth_rb = GL.glGenRenderbuffers(2)
+        self.fbo, self.scene_fbo = GL.glGenFramebuffers(2)
+        self.color_rb, self.depth_rb, self.scene_color_rb, self.scene_depth_rb = \
+            GL.glGenRenderbuffers(4)
+        self._scene_key = None  # what the cached scene image was drawn for
+        self._scene_version = 0
         self.resize(width, height)
         self.prog_lines = shaders.program(shaders.LINES_VS, shaders.LINES_FS)
         self.prog_sprites = shaders.program(shaders.SPRITES_VS, shaders.SPRITES_FS)
@@ -194,6 +213,7 @@ class Renderer:
     def set_layer(self, name, drawlist):
         """Upload a :class:`DrawList` for the layer ``name`` ('scene' or 'constraints')."""
         self.layers[name].upload(drawlist)
+        self._scene_version += 1
 
     def bounds(self, include_particles=False):
         """(lo, hi) of everything that would be drawn, or None."""
@@ -214,18 +234,9 @@ class Renderer:
         if (width, height) == (self.width, self.height):
             return
         self.width, self.height = width, height
-        GL.glBindRenderbuffer(GL.GL_RENDERBUFFER, self.color_rb)
-        GL.glRenderbufferStorage(GL.GL_RENDERBUFFER, GL.GL_RGBA8, width, height)
-        GL.glBindRenderbuffer(GL.GL_RENDERBUFFER, self.depth_rb)
-        GL.glRenderbufferStorage(GL.GL_RENDERBUFFER, GL.GL_DEPTH24_STENCIL8, width, height)
-        GL.glBindFramebuffer(GL.GL_FRAMEBUFFER, self.fbo)
-        GL.glFramebufferRenderbuffer(GL.GL_FRAMEBUFFER, GL.GL_COLOR_ATTACHMENT0,
-                                     GL.GL_RENDERBUFFER, self.color_rb)
-        GL.glFramebufferRenderbuffer(GL.GL_FRAMEBUFFER, GL.GL_DEPTH_STENCIL_ATTACHMENT,
-                                     GL.GL_RENDERBUFFER, self.depth_rb)
-        status = GL.glCheckFramebufferStatus(GL.GL_FRAMEBUFFER)
-        if status != GL.GL_FRAMEBUFFER_COMPLETE:
-            raise RuntimeError(f'framebuffer incomplete: 0x{int(status):x}')
+        self._scene_key = None
+        _attach(self.fbo, self.color_rb, self.depth_rb, width, height)
+        _attach(self.scene_fbo, self.scene_color_rb, self.scene_depth_rb, width, height)
 
     def _u(self, prog, name):
         key = (prog, name)
@@ -235,9 +246,37 @@ class Renderer:
         return loc
 
     def render(self, camera):
-        """Draw one frame into the FBO (left bound as the draw framebuffer)."""
+        """Draw one frame into the FBO (left bound as the draw framebuffer).
+
+        Everything but the particles (grid, obstacles, markers, constraints) is static while
+        the camera and the markers stay put, so it is drawn once into a second framebuffer
+        and copied in, colour and depth, before the particles are drawn over it.
+        """
         o = self.options
+        view = camera.view()
+        proj = camera.projection(self.width / self.height)
+        mvp = proj @ view
+        key = (view.tobytes(), proj.tobytes(), self._scene_version, tuple(o.background),
+               o.show_grid, o.show_constraints)
+        if key != self._scene_key:
+            self._render_scene(camera, view, proj, mvp)
+            self._scene_key = key
+        GL.glBindFramebuffer(GL.GL_READ_FRAMEBUFFER, self.scene_fbo)
+        GL.glBindFramebuffer(GL.GL_DRAW_FRAMEBUFFER, self.fbo)
+        GL.glBlitFramebuffer(0, 0, self.width, self.height, 0, 0, self.width, self.height,
+                             GL.GL_COLOR_BUFFER_BIT | GL.GL_DEPTH_BUFFER_BIT, GL.GL_NEAREST)
         GL.glBindFramebuffer(GL.GL_FRAMEBUFFER, self.fbo)
+        GL.glViewport(0, 0, self.width, self.height)
+        GL.glEnable(GL.GL_DEPTH_TEST)
+        GL.glDepthFunc(GL.GL_LEQUAL)
+        GL.glDisable(GL.GL_CULL_FACE)
+        self._draw_particles(camera, view, proj, mvp)
+        GL.glBindVertexArray(0)
+
+    def _render_scene(self, camera, view, proj, mvp):
+        """The static layers into ``scene_fbo``: background, grid, meshes, marker lines."""
+        o = self.options
+        GL.glBindFramebuffer(GL.GL_FRAMEBUFFER, self.scene_fbo)
         GL.glViewport(0, 0, self.width, self.height)
         GL.glClearColor(*o.background, 1.0)
         GL.glClear(GL.GL_COLOR_BUFFER_BIT | GL.GL_DEPTH_BUFFER_BIT)
@@ -245,9 +284,6 @@ class Renderer:
         GL.glDepthFunc(GL.GL_LEQUAL)
         GL.glDisable(GL.GL_CULL_FACE)
         GL.glBlendFunc(GL.GL_SRC_ALPHA, GL.GL_ONE_MINUS_SRC_ALPHA)
-        view = camera.view()
-        proj = camera.projection(self.width / self.height)
-        mvp = proj @ view
         layers = [self.layers['scene']]
         if o.show_constraints:
             layers.append(self.layers['constraints'])
@@ -274,8 +310,6 @@ class Renderer:
         GL.glUniform1f(self._u(self.prog_lines, 'u_fade_radius'), 0.0)
         for layer in layers:
             layer.lines.draw_lines()
-
-        self._draw_particles(camera, view, proj, mvp)
         GL.glBindVertexArray(0)
 
     def _draw_meshes(self, layers, view, proj, translucent):
