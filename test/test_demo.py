@@ -33,15 +33,32 @@ def node_pids(domain):
     return pids
 
 
-def start_demo(tmp_path, *args):
-    return subprocess.Popen([DEMO, '--headless', 'true', '--particle-count', '3000',
-                             '--out', str(tmp_path), *args],
-                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
-                            env=dict(os.environ, PYTHONUNBUFFERED='1'))
+@pytest.fixture
+def start_demo(ros_domain, tmp_path):
+    """Start ``demo`` headless; whatever a test leaves running is stopped afterwards."""
+    procs = []
+
+    def start(*args):
+        procs.append(subprocess.Popen(
+            [DEMO, '--headless', 'true', '--particle-count', '3000', '--out', str(tmp_path),
+             *args], stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+            env=dict(os.environ, PYTHONUNBUFFERED='1')))
+        return procs[-1]
+
+    yield start
+    for p in procs:
+        if p.poll() is None:
+            p.terminate()
+            try:
+                p.wait(30)
+            except subprocess.TimeoutExpired:
+                p.kill()
+    for pid in node_pids(ros_domain).values():
+        os.kill(pid, signal.SIGKILL)
 
 
-def test_headless_run_writes_frames_and_an_animation(ros_domain, tmp_path):
-    demo = start_demo(tmp_path, '--duration', '4')
+def test_headless_run_writes_frames_and_an_animation(ros_domain, tmp_path, start_demo):
+    demo = start_demo('--duration', '4')
     out, _ = demo.communicate(timeout=120)
     assert demo.returncode == 0, out
     frames = sorted((tmp_path / 'frames').glob('*.png'))
@@ -55,8 +72,8 @@ def test_headless_run_writes_frames_and_an_animation(ros_domain, tmp_path):
     assert not node_pids(ros_domain), 'a node outlived the demo'
 
 
-def test_sigterm_stops_every_node_and_says_so(ros_domain, tmp_path):
-    demo = start_demo(tmp_path, '--duration', '0')
+def test_sigterm_stops_every_node_and_says_so(ros_domain, tmp_path, start_demo):
+    demo = start_demo('--duration', '0')
     wait_for(lambda: len(node_pids(ros_domain)) == 3, 60, what='three node processes')
     wait_for(lambda: list((tmp_path / 'frames').glob('*.png')), 60, what='a first frame')
     demo.send_signal(signal.SIGTERM)
@@ -66,8 +83,8 @@ def test_sigterm_stops_every_node_and_says_so(ros_domain, tmp_path):
     assert not node_pids(ros_domain), 'a node outlived the demo'
 
 
-def test_a_dead_node_is_named_and_the_others_are_stopped(ros_domain, tmp_path):
-    demo = start_demo(tmp_path, '--duration', '0')
+def test_a_dead_node_is_named_and_the_others_are_stopped(ros_domain, tmp_path, start_demo):
+    demo = start_demo('--duration', '0')
     pids = wait_for(lambda: (p := node_pids(ros_domain)) and len(p) == 3 and p, 60,
                     what='three node processes')
     os.kill(pids['simulator'], signal.SIGKILL)
@@ -78,8 +95,8 @@ def test_a_dead_node_is_named_and_the_others_are_stopped(ros_domain, tmp_path):
 
 
 @pytest.mark.skipif(sys.platform != 'linux', reason='parent-death signal is Linux only')
-def test_killing_the_demo_itself_leaves_no_orphans(ros_domain, tmp_path):
-    demo = start_demo(tmp_path, '--duration', '0')
+def test_killing_the_demo_itself_leaves_no_orphans(ros_domain, tmp_path, start_demo):
+    demo = start_demo('--duration', '0')
     wait_for(lambda: len(node_pids(ros_domain)) == 3, 60, what='three node processes')
     demo.kill()
     demo.wait(10)
