@@ -15,20 +15,19 @@ from launch.conditions import IfCondition
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
 
-PROFILE_VARS = ('FASTRTPS_DEFAULT_PROFILES_FILE', 'FASTDDS_DEFAULT_PROFILES_FILE')
+from particle_sim.dds import PROFILE_ENV_VARS, apply_fastdds_profile
+
 SHARED_TOPICS = ('setpoints/emitter', 'setpoints/attractor', 'setpoints/mass', 'scene/markers')
 
 
-def _profile_env(share, large):
-    """The package's Fast DDS profile for one node, unless the user already set one: the big
-    shared-memory segment for the simulator (it sends the 8 MB frames), the small one else."""
-    if any(os.environ.get(v) for v in PROFILE_VARS):
-        return {}
-    name = 'fastdds_profile.xml' if large else 'fastdds_profile_small.xml'
-    return {v: os.path.join(share, 'config', name) for v in PROFILE_VARS}
+def _profile_env(large):
+    """The package's Fast DDS profile for one node (the big shared-memory segment for the
+    simulator, which sends the 8 MB frames), unless the user already set one."""
+    path = apply_fastdds_profile(dict(os.environ), large=large)
+    return {var: path for var in PROFILE_ENV_VARS} if path else {}
 
 
-def _nodes(context, share, params):
+def _nodes(context, params):
     shards = int(LaunchConfiguration('shards').perform(context))
     count = LaunchConfiguration('particle_count').perform(context)
     curve = LaunchConfiguration('curve_file').perform(context)
@@ -47,18 +46,18 @@ def _nodes(context, share, params):
         actions.append(Node(package='particle_sim', executable='simulator', name='simulator',
                             namespace=namespace, parameters=[params, overrides],
                             remappings=remaps, output='screen',
-                            additional_env=_profile_env(share, True)))
+                            additional_env=_profile_env(True)))
     anim = {'curve_file': curve} if curve else {}
     actions.append(Node(package='particle_sim', executable='curve_animator',
                         name='curve_animator', parameters=[params, anim], output='screen',
-                        additional_env=_profile_env(share, False)))
+                        additional_env=_profile_env(False)))
     viewer = {'headless': headless}
     if shards > 1:
         viewer['segment_topics'] = [f'/shard{i}/particles/segments' for i in range(shards)]
         viewer['simulator_node'] = '/shard0/simulator'
     actions.append(Node(package='particle_sim', executable='viewer', name='viewer',
                         parameters=[params, viewer], output='screen',
-                        additional_env=_profile_env(share, False),
+                        additional_env=_profile_env(False),
                         condition=IfCondition(LaunchConfiguration('use_viewer'))))
     return actions
 
@@ -77,5 +76,5 @@ def generate_launch_description():
                               description='start the viewer'),
         DeclareLaunchArgument('shards', default_value='1',
                               description='number of simulator processes'),
-        OpaqueFunction(function=_nodes, args=[share, params]),
+        OpaqueFunction(function=_nodes, args=[params]),
     ])
