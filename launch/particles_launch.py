@@ -15,9 +15,8 @@ from launch.conditions import IfCondition
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
 
+from particle_sim import shards as sharding
 from particle_sim.dds import PROFILE_ENV_VARS, apply_fastdds_profile
-
-SHARED_TOPICS = ('setpoints/emitter', 'setpoints/attractor', 'setpoints/mass', 'scene/markers')
 
 
 def _profile_env(large):
@@ -36,13 +35,13 @@ def _nodes(context, params):
     for i in range(shards):
         overrides = {}
         if count:
-            overrides['particle_count'] = max(1, int(count) // shards)
+            overrides['particle_count'] = sharding.share(count, shards)
         remaps = []
         namespace = ''
         if shards > 1:
-            namespace = f'shard{i}'
-            overrides['seed'] = 1000 + i
-            remaps = [(t, '/' + t) for t in SHARED_TOPICS]
+            namespace = sharding.namespace(i)
+            overrides['seed'] = sharding.seed(i)
+            remaps = sharding.remaps()
         actions.append(Node(package='particle_sim', executable='simulator', name='simulator',
                             namespace=namespace, parameters=[params, overrides],
                             remappings=remaps, output='screen',
@@ -53,7 +52,7 @@ def _nodes(context, params):
                         additional_env=_profile_env(False)))
     viewer = {'headless': headless}
     if shards > 1:
-        viewer['segment_topics'] = [f'/shard{i}/particles/segments' for i in range(shards)]
+        viewer['segment_topics'] = sharding.segment_topics(shards)
         viewer['simulator_node'] = '/shard0/simulator'
     actions.append(Node(package='particle_sim', executable='viewer', name='viewer',
                         parameters=[params, viewer], output='screen',

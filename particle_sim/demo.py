@@ -16,6 +16,7 @@ import subprocess
 import sys
 import time
 
+from particle_sim import shards
 from particle_sim.dds import apply_fastdds_profile, config_path
 
 NODES = ('simulator', 'curve_animator', 'viewer')
@@ -69,12 +70,11 @@ def node_commands(args, exe_dir):
     for i in range(args.shards):
         argv = [os.path.join(exe_dir, 'simulator'), '--ros-args', *params]
         if count is not None:
-            argv += ['-p', f'particle_count:={max(1, count // args.shards)}']
+            argv += ['-p', f'particle_count:={shards.share(count, args.shards)}']
         if args.shards > 1:
-            argv += ['-r', f'__ns:=/shard{i}', '-p', f'seed:={1000 + i}']
-            for topic in ('setpoints/emitter', 'setpoints/attractor', 'setpoints/mass',
-                          'scene/markers'):
-                argv += ['-r', f'{topic}:=/{topic}']
+            argv += ['-r', f'__ns:=/{shards.namespace(i)}', '-p', f'seed:={shards.seed(i)}']
+            for src, dst in shards.remaps():
+                argv += ['-r', f'{src}:={dst}']
         sims.append((f'simulator{i}' if args.shards > 1 else 'simulator', argv))
     anim = [os.path.join(exe_dir, 'curve_animator'), '--ros-args', *params]
     if args.curve_file:
@@ -86,7 +86,7 @@ def node_commands(args, exe_dir):
         # 5 frames a second make a smooth animation; the duration ends the viewer, then the demo
         viewer += ['-p', f'duration:={float(args.duration)}', '-p', 'frame_interval:=0.2']
     if args.shards > 1:
-        topics = ','.join(f"'/shard{i}/particles/segments'" for i in range(args.shards))
+        topics = ','.join(f"'{t}'" for t in shards.segment_topics(args.shards))
         viewer += ['-p', f'segment_topics:=[{topics}]',
                    '-p', 'simulator_node:=/shard0/simulator']
     if not args.viewer:
