@@ -1,19 +1,15 @@
 <?xml version="1.0" encoding="UTF-8"?>
 <!--
-  particle_sim's Fast DDS profile for nodes that only send small messages (curve_animator,
-  viewer, recorder): fastdds_profile.xml with a 4 MB shared-memory segment instead of 64 MB.
-  A sender's segment holds what it sends, so receiving 8 MB frames needs no big segment, and a
-  small node does not map (and slowly touch) 64 MB it never uses. Same transports, so every
-  node talks to every other; test/test_sim_dds_profile.py keeps the two files in step.
-
+  particle_sim's Fast DDS profile for the curve_animator, which neither sends nor receives big
+  frames: UDPv4 only, with fastdds_profile.xml's QoS. With no shared-memory transport it maps
+  no other participant's 64 MB segment (over shared memory, every local participant reads the
+  simulator's discovery packets out of that segment and so, page by page, maps all of it).
+  Every other node lists UDPv4 too, so they all talk to it. Note: with
+  ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST, rmw_fastrtps adds a shared-memory transport itself.
+  test/test_sim_dds_profile.py keeps the QoS of the three profiles in step.
 -->
 <profiles xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
   <transport_descriptors>
-    <transport_descriptor>
-      <transport_id>particle_sim_shm</transport_id>
-      <type>SHM</type>
-      <segment_size>4194304</segment_size>  <!-- 4 MB: this node only sends small messages -->
-    </transport_descriptor>
     <transport_descriptor>
       <transport_id>particle_sim_udp</transport_id>
       <type>UDPv4</type>
@@ -22,16 +18,13 @@
 
   <participant profile_name="particle_sim_participant" is_default_profile="true">
     <rtps>
-      <!-- Only the transports above: the builtin SHM has 512 kB segments. -->
       <useBuiltinTransports>false</useBuiltinTransports>
       <userTransports>
-        <transport_id>particle_sim_shm</transport_id>
         <transport_id>particle_sim_udp</transport_id>
       </userTransports>
     </rtps>
   </participant>
 
-  <!-- Reuse sample memory, growing it only when a bigger frame comes along. -->
   <data_writer profile_name="particle_sim_writer" is_default_profile="true">
     <historyMemoryPolicy>PREALLOCATED_WITH_REALLOC</historyMemoryPolicy>
   </data_writer>

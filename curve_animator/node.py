@@ -188,7 +188,7 @@ class CurveAnimator(rclpy.node.Node):
 
 
 def main(args=None):
-    return run(CurveAnimator, args, large_messages=False)
+    return run(CurveAnimator, args, profile='udp')
 
 
 if __name__ == '__main__':

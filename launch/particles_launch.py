@@ -19,10 +19,10 @@ from particle_sim import shards as sharding
 from particle_sim.dds import PROFILE_ENV_VARS, apply_fastdds_profile
 
 
-def _profile_env(large):
-    """The package's Fast DDS profile for one node (the big shared-memory segment for the
-    simulator, which sends the 8 MB frames), unless the user already set one."""
-    path = apply_fastdds_profile(dict(os.environ), large=large)
+def _profile_env(role):
+    """The package's Fast DDS profile for a node's role (see particle_sim.dds.PROFILES),
+    unless the user already set one."""
+    path = apply_fastdds_profile(dict(os.environ), role=role)
     return {var: path for var in PROFILE_ENV_VARS} if path else {}
 
 
@@ -45,18 +45,18 @@ def _nodes(context, params):
         actions.append(Node(package='particle_sim', executable='simulator', name='simulator',
                             namespace=namespace, parameters=[params, overrides],
                             remappings=remaps, output='screen',
-                            additional_env=_profile_env(True)))
+                            additional_env=_profile_env('large')))
     anim = {'curve_file': curve} if curve else {}
     actions.append(Node(package='particle_sim', executable='curve_animator',
                         name='curve_animator', parameters=[params, anim], output='screen',
-                        additional_env=_profile_env(False)))
+                        additional_env=_profile_env('udp')))
     viewer = {'headless': headless}
     if shards > 1:
         viewer['segment_topics'] = sharding.segment_topics(shards)
         viewer['simulator_node'] = '/shard0/simulator'
     actions.append(Node(package='particle_sim', executable='viewer', name='viewer',
                         parameters=[params, viewer], output='screen',
-                        additional_env=_profile_env(False),
+                        additional_env=_profile_env('reader'),
                         condition=IfCondition(LaunchConfiguration('use_viewer'))))
     return actions
 

@@ -8,8 +8,12 @@ import os
 
 # Fast DDS 2.x (Jazzy) reads the first name; 3.x (Kilted) reads the second.
 PROFILE_ENV_VARS = ('FASTRTPS_DEFAULT_PROFILES_FILE', 'FASTDDS_DEFAULT_PROFILES_FILE')
-PROFILE_NAME = 'fastdds_profile.xml'  # 64 MB shared-memory segment: for senders of big frames
-SMALL_PROFILE_NAME = 'fastdds_profile_small.xml'  # the same transports with a 4 MB segment
+# One profile per role; all list UDPv4, so every node talks to every other.
+PROFILES = {
+    'large': 'fastdds_profile.xml',  # sends big frames: a 64 MB shared-memory segment
+    'reader': 'fastdds_profile_reader.xml',  # receives them: a 4 MB segment of its own
+    'udp': 'fastdds_profile_small.xml',  # neither: UDPv4 only, maps no segment
+}
 
 
 def share_dir():
@@ -33,13 +37,12 @@ def config_path(*parts):
     return os.path.join(share_dir(), 'config', *parts)
 
 
-def profile_path(large=True):
-    """Path of the shipped Fast DDS XML profile; ``large=False`` for nodes that send only
-    small messages (a sender's segment holds what it sends, so receivers need no big one)."""
-    return config_path(PROFILE_NAME if large else SMALL_PROFILE_NAME)
+def profile_path(role='large'):
+    """Path of the shipped Fast DDS XML profile for a node's ``role`` (see PROFILES)."""
+    return config_path(PROFILES[role])
 
 
-def apply_fastdds_profile(environ=None, large=True):
+def apply_fastdds_profile(environ=None, role='large'):
     """Point the Fast DDS profile variables at the shipped file, unless one is already set.
 
     Returns the profile path in effect, or None when the user's own setting was kept.
@@ -48,7 +51,7 @@ def apply_fastdds_profile(environ=None, large=True):
     env = os.environ if environ is None else environ
     if any(env.get(name) for name in PROFILE_ENV_VARS):
         return None
-    path = profile_path(large)
+    path = profile_path(role)
     if not os.path.isfile(path):
         return None
     for name in PROFILE_ENV_VARS:

@@ -202,9 +202,9 @@ def parse_args(argv, environ):
 def main(argv=None):
     env = dict(os.environ)
     args = parse_args(sys.argv[1:] if argv is None else argv, env)
-    # Each node applies the package profile that fits it (big or small shared-memory segment),
-    # unless the user set one; the demo's own probe only sends small messages.
-    apply_fastdds_profile(large=False)
+    # Each node applies the package profile that fits its role, unless the user set one; the
+    # probe only takes part in discovery.
+    apply_fastdds_profile(role='udp')
     env['ROS_DOMAIN_ID'] = str(pick_domain(env))
     env['PYTHONUNBUFFERED'] = '1'
     os.makedirs(args.frames, exist_ok=True)

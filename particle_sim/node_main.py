@@ -12,16 +12,16 @@ class StartupError(Exception):
 
 
 def run(make_node, args=None, executor_factory=None, on_stop=None, until=None,
-        large_messages=True):
+        profile='large'):
     """Create the node with ``make_node()`` and spin it until SIGINT or SIGTERM.
 
     ``make_node`` may raise :class:`StartupError` (or ``ValueError``) for bad configuration; the
     message is printed without a traceback and the exit status is 2. Returns the exit status.
     ``on_stop(node)`` runs after spinning stops and before the node is destroyed.
     ``until(node)``, when given, is polled while spinning; a truthy result stops the node too.
-    ``large_messages=False`` picks the small shared-memory profile (the node sends no big frames).
+    ``profile`` is the node's role for its Fast DDS profile: large, reader or udp (dds.py).
     """
-    apply_fastdds_profile(large=large_messages)
+    apply_fastdds_profile(role=profile)
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.signals import SignalHandlerOptions

@@ -219,7 +219,7 @@ def main(args=None):
         return holder[-1]
 
     status = run(make, args=argv, on_stop=lambda node: node.finish(),
-                 until=lambda node: node.queue.error is not None, large_messages=False)
+                 until=lambda node: node.queue.error is not None, profile='reader')
     if holder and holder[0].queue.error is not None:
         return 1
     return status

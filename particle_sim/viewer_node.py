@@ -163,7 +163,7 @@ def main(args=None):
     return run(make, args,
                executor_factory=lambda: FrameLoopExecutor(lambda: holder['node'].app.frame()),
                on_stop=lambda node: node.close(),
-               until=lambda node: node.app.done, large_messages=False)
+               until=lambda node: node.app.done, profile='reader')
 
 
 if __name__ == '__main__':

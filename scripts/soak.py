@@ -25,6 +25,8 @@ import subprocess
 import sys
 import time
 
+import numpy as np
+
 BIN = os.path.dirname(sys.executable)
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 NODES = ('simulator', 'curve_animator', 'viewer')
@@ -130,14 +132,20 @@ class Monitor:
         return out
 
 
-def growth(samples, base, name, kind):
-    """Largest relative growth of one memory figure after the ``base`` sample."""
+def growth(samples, base, name, kind, window=60.0):
+    """Relative growth of one memory figure from the minute after ``base`` to the last minute.
+
+    Each figure is the median over its window: a sample carries zero to a few 8 MB frames in
+    flight, so one sample against another measures that, not growth.
+    """
     def value(s):
         m = s['mem_mb'][name]
         return m['rss'] if kind == 'rss' else m['anon'] + m['file']
 
-    later = [value(s) for s in samples if s['t'] >= base['t']]
-    return max(later) / value(base) - 1.0
+    after = [s for s in samples if s['t'] >= base['t']]
+    first = [value(s) for s in after if s['t'] < base['t'] + window]
+    last = [value(s) for s in after if s['t'] > after[-1]['t'] - window]
+    return float(np.median(last)) / float(np.median(first)) - 1.0
 
 
 def log_time(line):
@@ -192,15 +200,18 @@ def main(argv=None):
     ap.add_argument('--warmup', type=float, default=60.0, help='RSS baseline time [s]')
     ap.add_argument('--out', default=os.path.join(REPO, 'out', 'soak'))
     ap.add_argument('--domain', type=int, default=100 + os.getpid() % 100)
+    ap.add_argument('--discovery-range', default='SUBNET', choices=['SUBNET', 'LOCALHOST'],
+                    help='SUBNET is the ROS default; with LOCALHOST rmw_fastrtps adds shared '
+                    'memory to every node, the UDP-only curve_animator included')
     args = ap.parse_args(argv)
     os.makedirs(args.out, exist_ok=True)
 
     from particle_sim.dds import apply_fastdds_profile
 
     os.environ['ROS_DOMAIN_ID'] = str(args.domain)
-    os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+    os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = args.discovery_range
     env = dict(os.environ, PYTHONUNBUFFERED='1')  # each node applies the profile that fits it
-    apply_fastdds_profile(large=False)  # this monitor only receives
+    apply_fastdds_profile(role='reader')  # this monitor receives the frames
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
 

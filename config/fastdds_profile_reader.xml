@@ -1,0 +1,40 @@
+<?xml version="1.0" encoding="UTF-8"?>
+<!--
+  particle_sim's Fast DDS profile for nodes that receive big frames but send only small
+  messages (viewer, recorder): fastdds_profile.xml with a 4 MB shared-memory segment instead of
+  64 MB. A sender's segment holds what it sends, so these nodes still get 8 MB frames through
+  shared memory, without a 64 MB segment of their own. test/test_sim_dds_profile.py keeps the
+  three profiles in step.
+-->
+<profiles xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
+  <transport_descriptors>
+    <transport_descriptor>
+      <transport_id>particle_sim_shm</transport_id>
+      <type>SHM</type>
+      <segment_size>4194304</segment_size>  <!-- 4 MB: this node only sends small messages -->
+    </transport_descriptor>
+    <transport_descriptor>
+      <transport_id>particle_sim_udp</transport_id>
+      <type>UDPv4</type>
+    </transport_descriptor>
+  </transport_descriptors>
+
+  <participant profile_name="particle_sim_participant" is_default_profile="true">
+    <rtps>
+      <!-- Only the transports above: the builtin SHM has 512 kB segments. -->
+      <useBuiltinTransports>false</useBuiltinTransports>
+      <userTransports>
+        <transport_id>particle_sim_shm</transport_id>
+        <transport_id>particle_sim_udp</transport_id>
+      </userTransports>
+    </rtps>
+  </participant>
+
+  <!-- Reuse sample memory, growing it only when a bigger frame comes along. -->
+  <data_writer profile_name="particle_sim_writer" is_default_profile="true">
+    <historyMemoryPolicy>PREALLOCATED_WITH_REALLOC</historyMemoryPolicy>
+  </data_writer>
+  <data_reader profile_name="particle_sim_reader" is_default_profile="true">
+    <historyMemoryPolicy>PREALLOCATED_WITH_REALLOC</historyMemoryPolicy>
+  </data_reader>
+</profiles>
