@@ -11,6 +11,7 @@ Each measurement runs in a private ``ROS_DOMAIN_ID`` with localhost discovery.
 """
 
 import argparse
+import gc
 import json
 import os
 import subprocess
@@ -26,6 +27,9 @@ TOPIC = 'particles/segments'
 
 def _setup_env(config):
     """Apply one DDS configuration to this process before rclpy starts."""
+    from particle_sim.malloc_tuning import keep_frame_buffers
+
+    keep_frame_buffers()  # as every node does (node_main.run)
     if config in ('xml', 'xml_async'):
         from particle_sim.dds import apply_fastdds_profile
 
@@ -36,10 +40,10 @@ def _setup_env(config):
         os.environ['FASTDDS_BUILTIN_TRANSPORTS'] = 'LARGE_DATA'
 
 
-def _qos():
+def _qos(depth=1):
     from rclpy.qos import QoSProfile, ReliabilityPolicy
 
-    return QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE)
+    return QoSProfile(depth=depth, reliability=ReliabilityPolicy.RELIABLE)
 
 
 def role_count(args):
@@ -59,7 +63,7 @@ def role_count(args):
         m = decode_marker_array(buf)[0]
         stamps.append((time.monotonic(), m.stamp_sec, m.stamp_nanosec, len(buf)))
 
-    node.create_subscription(MarkerArray, TOPIC, on_msg, _qos(), raw=True)
+    node.create_subscription(MarkerArray, TOPIC, on_msg, _qos(args.depth), raw=True)
     diag = {}
     rates = []
 
@@ -72,6 +76,7 @@ def role_count(args):
                     rates.append(float(diag.get('step_rate_hz', 'nan')))
 
     node.create_subscription(DiagnosticArray, '/diagnostics', on_diag, 10)
+    gc.freeze()  # as every node does (node_main.run)
     print('ready', flush=True)
     deadline = time.monotonic() + args.timeout
     while rclpy.ok() and time.monotonic() < deadline:
@@ -202,10 +207,10 @@ def _env(domain):
     return env
 
 
-def _counter(domain, config, seconds, timeout):
+def _counter(domain, config, seconds, timeout, depth=1):
     p = subprocess.Popen([sys.executable, '-m', 'particle_sim.bench_rate', 'count',
                           '--config', config, '--seconds', str(seconds),
-                          '--timeout', str(timeout)],
+                          '--timeout', str(timeout), '--depth', str(depth)],
                          env=_env(domain), stdout=subprocess.PIPE, text=True)
     assert p.stdout.readline().strip() == 'ready'
     return p
@@ -240,7 +245,12 @@ def transport(args):
 
 
 def e2e(args):
-    """The simulator at each particle count; a counter process reports frames/s."""
+    """The simulator at each particle count; a counter process reports frames/s.
+
+    The counter runs once per ``--depths`` entry against the same simulator: a reader queue of
+    5 counts every frame that reaches the process; depth 1 (as the viewer subscribes) counts
+    only the frames it takes before the next one replaces them.
+    """
     bin_dir = os.path.dirname(sys.executable)
     domain = 190 + os.getpid() % 10
     for count in args.counts:
@@ -250,21 +260,26 @@ def e2e(args):
              f'step_rate:={args.rate}', '-p', f'backend:={args.backend}'],
             env=_env(domain), stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
         try:
-            sub = _counter(domain, 'xml', args.seconds, args.seconds + 60)
-            got = _result(sub, args.seconds + 90)
+            for depth in args.depths:
+                sub = _counter(domain, 'xml', args.seconds, args.seconds + 60, depth)
+                got = _result(sub, args.seconds + 90)
+                _print_e2e(count, args.rate, depth, got)
         finally:
             sim.terminate()
             sim.wait(10)
-        print(f'{count:8d} particles at step_rate {args.rate:.0f}: received '
-              f'{got.get("hz", 0):6.1f} Hz, {got.get("bytes", 0) / 1e6:5.1f} MB per frame, '
-              f'{got["frames"]} frames in {got.get("seconds", 0):.1f} s', flush=True)
-        d = got['diagnostics']
-        if d:
-            print(f'    simulator: {d.get("step_rate_hz")} Hz stepped, step {d.get("step_ms")} ms,'
-                  f' colour+encode {d.get("encode_ms")} ms, publish {d.get("publish_ms")} ms,'
-                  f' backend {d.get("backend")}, dropped {d.get("dropped_steps_total")}',
-                  flush=True)
         domain += 1
+
+
+def _print_e2e(count, rate, depth, got):
+    print(f'{count:8d} particles at step_rate {rate:.0f}, reader depth {depth}: received '
+          f'{got.get("hz", 0):6.1f} Hz, {got.get("bytes", 0) / 1e6:5.1f} MB per frame, '
+          f'{got["frames"]} frames in {got.get("seconds", 0):.1f} s', flush=True)
+    d = got['diagnostics']
+    if d:
+        print(f'    simulator: {d.get("step_rate_hz")} Hz stepped, step {d.get("step_ms")} ms,'
+              f' colour+copy {d.get("encode_ms")} ms, publish {d.get("publish_ms")} ms'
+              f' (sender thread), waited {d.get("sender_wait_ms")} ms for a free frame,'
+              f' backend {d.get("backend")}, dropped {d.get("dropped_steps_total")}', flush=True)
 
 
 def main(argv=None):
@@ -274,6 +289,7 @@ def main(argv=None):
     c.add_argument('--config', default='xml')
     c.add_argument('--seconds', type=float, default=5.0)
     c.add_argument('--timeout', type=float, default=60.0)
+    c.add_argument('--depth', type=int, default=1, help='reader queue depth (keep-last)')
     b = sub.add_parser('blast')
     b.add_argument('--config', default='xml')
     b.add_argument('--mb', type=float, default=8.0)
@@ -298,6 +314,8 @@ def main(argv=None):
     e.add_argument('--rate', type=float, default=60.0)
     e.add_argument('--seconds', type=float, default=8.0)
     e.add_argument('--backend', default='auto')
+    e.add_argument('--depths', type=int, nargs='+', default=[5, 1],
+                   help='reader queue depths to count with, in turn')
     args = ap.parse_args(argv)
     {'count': role_count, 'blast': role_blast, 'blow': role_storm, 'storm': storm,
      'transport': transport, 'e2e': e2e}[args.cmd](args)

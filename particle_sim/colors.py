@@ -88,5 +88,5 @@ def segment_colors(mode, n, out=None, **values):
     if t is None:
         out[:] = _UNIFORM2
     else:
-        np.take(_LUT2, lut_index(t), axis=0, out=out)
+        np.take(_LUT2, lut_index(t), axis=0, out=out, mode='clip')  # clip: unbuffered
     return out

@@ -1,10 +1,12 @@
 """One ``main()`` for every node: DDS profile, init, clean SIGINT/SIGTERM, one-line errors."""
 
+import gc
 import signal
 import sys
 import threading
 
 from particle_sim.dds import apply_fastdds_profile
+from particle_sim.malloc_tuning import keep_frame_buffers
 
 
 class StartupError(Exception):
@@ -22,6 +24,7 @@ def run(make_node, args=None, executor_factory=None, on_stop=None, until=None,
     ``profile`` is the node's role for its Fast DDS profile: large, reader or udp (dds.py).
     """
     apply_fastdds_profile(role=profile)
+    keep_frame_buffers()
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.signals import SignalHandlerOptions
@@ -44,6 +47,10 @@ def run(make_node, args=None, executor_factory=None, on_stop=None, until=None,
             return 2
         executor = executor_factory() if executor_factory else SingleThreadedExecutor()
         executor.add_node(node)
+        # Start-up objects (modules, numba, rclpy: ~100k) live for good. Out of the collector's
+        # sight, a full collection scans only what came later: 28 ms -> well under 1 ms,
+        # instead of stalling a 60 Hz frame now and then.
+        gc.freeze()
         while not stop.is_set() and rclpy.ok():
             executor.spin_once(timeout_sec=0.1)
             if until is not None and until(node):

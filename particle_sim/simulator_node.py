@@ -1,8 +1,8 @@
 """The ``simulator`` node: steps the physics core at ``step_rate`` and publishes what viewers need.
 
-A dedicated thread steps on the steady clock, encodes ``particles/segments`` straight into CDR
-and publishes the bytes; the executor thread only handles parameters, setpoints and the 1 Hz
-``/diagnostics`` timer. Parameter changes and setpoints are stored as latest values and applied
+A dedicated thread steps on the steady clock and writes ``particles/segments`` into a reused
+CDR frame; a sender thread publishes that frame while the next step runs (frame_pipe.py). The
+executor thread only handles parameters, setpoints and the 1 Hz ``/diagnostics`` timer. Parameter changes and setpoints are stored as latest values and applied
 at the start of the next step, so a setpoint storm cannot queue up work for the stepper.
 """
 
@@ -21,9 +21,12 @@ from visualization_msgs.msg import MarkerArray
 
 from particle_sim import params
 from particle_sim.colors import segment_colors
-from particle_sim.markers import CodecError, encode_marker_array, encode_segments
+from particle_sim.frame_pipe import FramePipe
+from particle_sim.markers import CodecError, encode_marker_array
 from particle_sim.node_main import StartupError, run
+from particle_sim.pacing import schedule
 from particle_sim.physics import ParticleSystem
+from particle_sim.raw_publish import RawPublisher
 from particle_sim.scene_markers import scene_markers
 from particle_sim.setpoints import finite, parse_float64, parse_point_stamped
 from particle_sim.sim_params import SCENE_NAMES, SPECS, cross_check, to_sim_params
@@ -50,7 +53,7 @@ class _Stats:
     def __init__(self):
         self.t0 = time.monotonic()
         self.steps = self.respawns = self.dropped = self.setpoints = 0
-        self.step_ms = self.encode_ms = self.publish_ms = 0.0
+        self.step_ms = self.encode_ms = self.wait_ms = self.publish_ms = 0.0
         self.max_ms = 0.0
 
 
@@ -76,13 +79,16 @@ class SimulatorNode(Node):
         self._overrides = {}  # setpoint key -> latest value, applied over the parameters
         self._dirty = False  # parameters or setpoints changed since the last step
         self._scene_dirty = True
-        self._colors = None
         self._stats = _Stats()
         self._dropped_total = 0
         self._steps_total = 0
         self._last_publish = 0.0
 
         self.seg_pub = self.create_publisher(MarkerArray, 'particles/segments', SEGMENTS_QOS)
+        seg_raw = RawPublisher(self.seg_pub)
+        # Frames go out from a sender thread while the next step runs (see frame_pipe).
+        self._pipe = FramePipe(seg_raw.publish, on_error=lambda e: self.get_logger().error(
+            f'publishing particles/segments failed: {e!r}', throttle_duration_sec=1.0))
         self.scene_pub = self.create_publisher(MarkerArray, 'scene/markers', SCENE_QOS)
         self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
         self.create_subscription(PointStamped, 'setpoints/emitter',
@@ -214,15 +220,22 @@ class SimulatorNode(Node):
         v = self._live
         listening = self.seg_pub.get_subscription_count() > 0  # nobody: skip 8 MB of work
         if listening:
-            self._colors = segment_colors(
-                v['color_mode'], ps.count, out=self._colors, age=ps.age, life=ps.life, v=ps.v,
-                m=ps.m, speed_scale=SPEED_SCALE,
-                mass_range=(p.mass_mean - p.mass_spread, p.mass_mean + p.mass_spread))
-            buf = encode_segments(ps.segments, self._colors, v['frame_id'], stamp, 'segments',
-                                  v['line_width'])
+            frame = self._pipe.acquire(ps.count, v['frame_id'], 'segments', v['line_width'])
+            t1w = time.perf_counter()
+            try:
+                frame.set_stamp(*stamp)
+                np.copyto(frame.points, ps.segments)
+                segment_colors(
+                    v['color_mode'], ps.count, out=frame.colors, age=ps.age, life=ps.life,
+                    v=ps.v, m=ps.m, speed_scale=SPEED_SCALE,
+                    mass_range=(p.mass_mean - p.mass_spread, p.mass_mean + p.mass_spread))
+            except BaseException:
+                self._pipe.release(frame)  # back to the pool, or the stepper would starve
+                raise
+            self._pipe.submit(frame)
+        else:
+            t1w = t1
         t2 = time.perf_counter()
-        if listening:
-            self.seg_pub.publish(buf)  # in this thread: a second one slows the numba step
         if scene:
             self.scene_pub.publish(encode_marker_array(scene_markers(
                 p.emitter, p.attractor, p.obstacle_centers, p.obstacle_radii, p.wind,
@@ -235,13 +248,14 @@ class SimulatorNode(Node):
         s.steps += 1
         s.respawns += ps.respawn_count
         s.step_ms += 1e3 * (t1 - t0)
-        s.encode_ms += 1e3 * (t2 - t1)
+        s.wait_ms += 1e3 * (t1w - t1)
+        s.encode_ms += 1e3 * (t2 - t1w)
         s.publish_ms += 1e3 * (t3 - t2)
         s.max_ms = max(s.max_ms, 1e3 * (t3 - t0))
         self._steps_total += 1
 
     def _run(self):
-        """Fixed-rate loop on the steady clock; missed periods are counted, not caught up."""
+        """Fixed-rate loop on the steady clock, with bounded catch-up (see pacing.py)."""
         next_t = time.monotonic()
         while not self._stop.is_set():
             period = 1.0 / self._live['step_rate']
@@ -249,14 +263,10 @@ class SimulatorNode(Node):
             if now < next_t:
                 self._stop.wait(min(next_t - now, 0.1))
                 continue
-            behind = int((now - next_t) / period)
-            if behind:
-                self._stats.dropped += behind
-                self._dropped_total += behind
-                next_t += behind * period
-            next_t += period
-            if next_t - now > period:  # step_rate was lowered: do not wait out the old period
-                next_t = now + period
+            skip, next_t = schedule(now, next_t, period)
+            if skip:
+                self._stats.dropped += skip
+                self._dropped_total += skip
             try:
                 self._step_once()
             except Exception as e:  # noqa: BLE001 - keep stepping; report and carry on
@@ -269,6 +279,7 @@ class SimulatorNode(Node):
         self._stop.set()
         if self._thread.is_alive() and threading.current_thread() is not self._thread:
             self._thread.join(timeout=5.0)
+        self._pipe.stop()
 
     def destroy_node(self):
         self.stop()
@@ -280,6 +291,7 @@ class SimulatorNode(Node):
         s, self._stats = self._stats, _Stats()
         elapsed = max(time.monotonic() - s.t0, 1e-9)
         n = max(s.steps, 1)
+        _, send_ms = self._pipe.take_stats()
         rate = s.steps / elapsed
         target = self._live['step_rate']
         level = DiagnosticStatus.OK
@@ -294,7 +306,8 @@ class SimulatorNode(Node):
             ('step_rate_hz', f'{rate:.2f}'),
             ('step_ms', f'{s.step_ms / n:.3f}'),
             ('encode_ms', f'{s.encode_ms / n:.3f}'),
-            ('publish_ms', f'{s.publish_ms / n:.3f}'),
+            ('publish_ms', f'{send_ms + s.publish_ms / n:.3f}'),
+            ('sender_wait_ms', f'{s.wait_ms / n:.3f}'),
             ('max_step_total_ms', f'{s.max_ms:.3f}'),
             ('respawns_per_s', f'{s.respawns / elapsed:.1f}'),
             ('setpoints_per_s', f'{s.setpoints / elapsed:.1f}'),
