@@ -362,8 +362,19 @@ class ParticleSystem:
             x = np.broadcast_to(self.params.emitter, (k, 3))
             self._place(idx, x, v, m, life, 0)
 
-    def step(self):
-        """Advance one step of ``params.dt``: integrate, collide, respawn."""
+    def step(self, out=None):
+        """Advance one step of ``params.dt``: integrate, collide, respawn.
+
+        ``out`` (N, 2, 3) float64, C-contiguous, becomes ``segments`` and receives this step's
+        segments. Every element is rewritten each step, so it can be any buffer, such as the
+        message about to be published.
+        """
+        if out is not None:
+            if (out.shape != self.segments.shape or out.dtype != np.float64
+                    or not out.flags.c_contiguous or not out.flags.writeable):
+                raise ValueError(f'out must be a writable C-contiguous float64 array of shape '
+                                 f'{self.segments.shape}, got {out.dtype} {out.shape}')
+            self.segments = out
         if self.backend == 'numba':
             from particle_sim.physics_numba import step_kernel
 

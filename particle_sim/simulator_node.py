@@ -1,8 +1,9 @@
 """The ``simulator`` node: steps the physics core at ``step_rate`` and publishes what viewers need.
 
-A dedicated thread steps on the steady clock and writes ``particles/segments`` into a reused
-CDR frame; a sender thread publishes that frame while the next step runs (frame_pipe.py). The
-executor thread only handles parameters, setpoints and the 1 Hz ``/diagnostics`` timer. Parameter changes and setpoints are stored as latest values and applied
+A dedicated thread steps on the steady clock; the kernel writes ``particles/segments`` straight
+into a reused CDR frame, and a sender thread publishes that frame while the next step runs
+(frame_pipe.py). The executor thread only handles parameters, setpoints and the 1 Hz
+``/diagnostics`` timer. Parameter changes and setpoints are stored as latest values and applied
 at the start of the next step, so a setpoint storm cannot queue up work for the stepper.
 """
 
@@ -212,30 +213,25 @@ class SimulatorNode(Node):
         paused = self._live['paused']
         if paused and not scene and t0 - self._last_publish < PAUSED_REPUBLISH:
             return
-        stamp = self._stamp()
-        if not paused:
-            ps.step()
-        t1 = time.perf_counter()
-        p = ps.params
         v = self._live
-        listening = self.seg_pub.get_subscription_count() > 0  # nobody: skip 8 MB of work
-        if listening:
+        stamp = self._stamp()
+        frame = None
+        if self.seg_pub.get_subscription_count() > 0:  # nobody: skip 8 MB of work
             frame = self._pipe.acquire(ps.count, v['frame_id'], 'segments', v['line_width'])
-            t1w = time.perf_counter()
-            try:
-                frame.set_stamp(*stamp)
-                np.copyto(frame.points, ps.segments)
-                segment_colors(
-                    v['color_mode'], ps.count, out=frame.colors, age=ps.age, life=ps.life,
-                    v=ps.v, m=ps.m, speed_scale=SPEED_SCALE,
-                    mass_range=(p.mass_mean - p.mass_spread, p.mass_mean + p.mass_spread))
-            except BaseException:
+        tw = time.perf_counter()
+        try:
+            if not paused:
+                ps.step(out=None if frame is None else frame.points)  # straight into the frame
+            t1 = time.perf_counter()
+            if frame is not None:
+                self._fill(frame, stamp, copy_points=paused)
+                self._pipe.submit(frame)
+        except BaseException:
+            if frame is not None:
                 self._pipe.release(frame)  # back to the pool, or the stepper would starve
-                raise
-            self._pipe.submit(frame)
-        else:
-            t1w = t1
+            raise
         t2 = time.perf_counter()
+        p = ps.params
         if scene:
             self.scene_pub.publish(encode_marker_array(scene_markers(
                 p.emitter, p.attractor, p.obstacle_centers, p.obstacle_radii, p.wind,
@@ -247,12 +243,24 @@ class SimulatorNode(Node):
         s = self._stats
         s.steps += 1
         s.respawns += ps.respawn_count
-        s.step_ms += 1e3 * (t1 - t0)
-        s.wait_ms += 1e3 * (t1w - t1)
-        s.encode_ms += 1e3 * (t2 - t1w)
+        s.wait_ms += 1e3 * (tw - t0)
+        s.step_ms += 1e3 * (t1 - tw)
+        s.encode_ms += 1e3 * (t2 - t1)
         s.publish_ms += 1e3 * (t3 - t2)
         s.max_ms = max(s.max_ms, 1e3 * (t3 - t0))
         self._steps_total += 1
+
+    def _fill(self, frame, stamp, copy_points):
+        """Stamp and colours (and, when the step did not write them, points) of ``frame``."""
+        ps, v = self.ps, self._live
+        p = ps.params
+        frame.set_stamp(*stamp)
+        if copy_points and not np.shares_memory(frame.points, ps.segments):
+            np.copyto(frame.points, ps.segments)
+        segment_colors(
+            v['color_mode'], ps.count, out=frame.colors, age=ps.age, life=ps.life, v=ps.v,
+            m=ps.m, speed_scale=SPEED_SCALE,
+            mass_range=(p.mass_mean - p.mass_spread, p.mass_mean + p.mass_spread))
 
     def _run(self):
         """Fixed-rate loop on the steady clock, with bounded catch-up (see pacing.py)."""

@@ -273,6 +273,26 @@ def test_segments_join_consecutive_positions(backend):
 
 
 @pytest.mark.parametrize('backend', BACKENDS)
+def test_step_writes_segments_into_a_given_buffer(backend):
+    p = SimParams(obstacle_centers=[[0, 0, 1]], obstacle_radii=[0.5], lifetime_min=5,
+                  lifetime_max=20)
+    a = ParticleSystem(1000, p, seed=3, backend=backend)
+    b = ParticleSystem(1000, p, seed=3, backend=backend)
+    bufs = [np.full((1000, 2, 3), np.nan), np.full((1000, 2, 3), np.nan)]
+    for k in range(40):  # alternating buffers, as the simulator's two frames do
+        a.step()
+        out = bufs[k % 2]
+        b.step(out=out)
+        assert b.segments is out
+        np.testing.assert_array_equal(out, a.segments)  # every element, respawns included
+    np.testing.assert_array_equal(b.x, a.x)
+    with pytest.raises(ValueError, match='shape'):
+        b.step(out=np.zeros((999, 2, 3)))
+    with pytest.raises(ValueError, match='float64'):
+        b.step(out=np.zeros((1000, 2, 3), np.float32))
+
+
+@pytest.mark.parametrize('backend', BACKENDS)
 def test_resize_keeps_order_and_state(backend):
     ps = ParticleSystem(100, SimParams(), seed=1, backend=backend)
     ps.step()
