@@ -50,13 +50,6 @@ class FramePipe:
             n, s, self._sent, self._send_s = self._sent, self._send_s, 0, 0.0
         return n, (1e3 * s / n if n else 0.0)
 
-    def drain(self, timeout=5.0):
-        """Wait until every submitted frame has been sent (True) or ``timeout`` [s] passed."""
-        end = time.monotonic() + timeout
-        while self._ready.unfinished_tasks and time.monotonic() < end:
-            time.sleep(0.001)
-        return not self._ready.unfinished_tasks
-
     def stop(self, timeout=5.0):
         """Send what is queued, then end the sender thread (idempotent)."""
         if self._thread.is_alive():

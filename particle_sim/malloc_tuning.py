@@ -6,11 +6,13 @@ serving each of these from a new ``mmap`` and unmapping it on free. Every frame 
 page-faults and zeroes 24 MB: measured here, a 300k-particle subscriber fell from about 35 Hz
 to a steady 12 Hz in about half of its runs, with a fifth of its time in ``exc_page_fault``.
 Fixed thresholds serve such buffers from the heap and let the heap keep the freed space for
-the next frame. No ROS imports; a no-op where the C library is not glibc.
+the next frame. No ROS imports; a no-op where the C library is not glibc, or when
+``PARTICLE_SIM_MALLOC_TUNING=0`` is set.
 """
 
 import ctypes
 import ctypes.util
+import os
 
 _M_TRIM_THRESHOLD = -1
 _M_MMAP_THRESHOLD = -3
@@ -22,6 +24,8 @@ TRIM_THRESHOLD = 256 << 20  # free heap top kept for the next frames [bytes]
 
 def keep_frame_buffers():
     """Set the thresholds for this process; True when glibc accepted them."""
+    if os.environ.get('PARTICLE_SIM_MALLOC_TUNING', '1') == '0':
+        return False
     try:
         libc = ctypes.CDLL(ctypes.util.find_library('c') or 'libc.so.6')
         mallopt = libc.mallopt

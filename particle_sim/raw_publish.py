@@ -13,8 +13,6 @@ import os
 
 import numpy as np
 
-_RCL_RET_TIMEOUT = 2
-
 
 class _Allocator(ctypes.Structure):
     """rcutils_allocator_t; unused by rmw for a publish, so left zero."""
@@ -45,31 +43,29 @@ def _loaded_library(stem):
     return ctypes.util.find_library(stem[3:])
 
 
-def _rcl_functions():
-    """(rcl_publish_serialized_message, rcl_publisher_wait_for_all_acked) or Nones."""
+def _rcl_publish_serialized():
+    """librcl's ``rcl_publish_serialized_message``, or None."""
     path = _loaded_library('librcl')
     try:
-        lib = ctypes.CDLL(path) if path else None
-        pub, acked = lib.rcl_publish_serialized_message, lib.rcl_publisher_wait_for_all_acked
+        fn = ctypes.CDLL(path).rcl_publish_serialized_message if path else None
     except (OSError, AttributeError):
-        return None, None
-    pub.argtypes = [ctypes.c_void_p, ctypes.POINTER(_SerializedMessage), ctypes.c_void_p]
-    pub.restype = ctypes.c_int
-    acked.argtypes = [ctypes.c_void_p, ctypes.c_int64]
-    acked.restype = ctypes.c_int
-    return pub, acked
+        return None
+    if fn is not None:
+        fn.argtypes = [ctypes.c_void_p, ctypes.POINTER(_SerializedMessage), ctypes.c_void_p]
+        fn.restype = ctypes.c_int
+    return fn
 
 
 class RawPublisher:
     """Wraps an rclpy publisher; :meth:`publish` takes a contiguous uint8 numpy buffer."""
 
-    _fn = _acked = None
+    _fn = None
     _looked = False
 
     def __init__(self, publisher):
         self.publisher = publisher
         if not RawPublisher._looked:
-            (RawPublisher._fn, RawPublisher._acked), RawPublisher._looked = _rcl_functions(), True
+            RawPublisher._fn, RawPublisher._looked = _rcl_publish_serialized(), True
         handle = getattr(publisher, 'handle', None)
         self._direct = RawPublisher._fn is not None and hasattr(handle, 'pointer')
 
@@ -91,18 +87,3 @@ class RawPublisher:
         if rc != 0:
             raise RuntimeError(f'rcl_publish_serialized_message failed with code {rc} on '
                                f'{self.publisher.topic_name}')
-
-    def wait_acked(self, timeout):
-        """Wait up to ``timeout`` [s] until every reliable reader has the last message.
-
-        True when acknowledged (or nothing to wait for), False on timeout. The GIL is released
-        while waiting when librcl is reachable.
-        """
-        if not self._direct:
-            from rclpy.duration import Duration
-
-            return self.publisher.wait_for_all_acked(Duration(nanoseconds=int(timeout * 1e9)))
-        handle = self.publisher.handle
-        with handle:
-            rc = RawPublisher._acked(handle.pointer, int(timeout * 1e9))
-        return rc != _RCL_RET_TIMEOUT

@@ -26,7 +26,7 @@ class SegmentFrame:
     """
 
     def __init__(self, n, frame_id='map', ns='segments', line_width=0.02, marker_id=0):
-        self.key = (int(n), frame_id, ns, float(line_width), int(marker_id))
+        self.key = _key(n, frame_id, ns, line_width, marker_id)
         template = encode_segments(np.zeros((n, 2, 3)), np.zeros((n, 2, 4), np.float32),
                                    frame_id, (0, 0), ns, line_width, marker_id)
         # Doubles are aligned from the end of the 4-byte header, so start 4 bytes before an
@@ -43,13 +43,14 @@ class SegmentFrame:
         """Write ``header.stamp`` (sec, nanosec since the epoch)."""
         _STAMP.pack_into(self.buffer, _STAMP_OFFSET, sec, nanosec)
 
-    def __len__(self):
-        return len(self.buffer)
+
+
+def _key(n, frame_id, ns, line_width, marker_id):
+    return int(n), frame_id, ns, float(line_width), int(marker_id)
 
 
 def reuse(frame, n, frame_id='map', ns='segments', line_width=0.02, marker_id=0):
     """``frame`` if its layout still fits, else a new :class:`SegmentFrame` (None: new)."""
-    key = (int(n), frame_id, ns, float(line_width), int(marker_id))
-    if frame is not None and frame.key == key:
+    if frame is not None and frame.key == _key(n, frame_id, ns, line_width, marker_id):
         return frame
     return SegmentFrame(n, frame_id, ns, line_width, marker_id)

@@ -18,6 +18,7 @@ Run: ``.venv/bin/python scripts/soak.py`` (``--duration 60`` for a quick try).
 """
 
 import argparse
+import gc
 import json
 import os
 import signal
@@ -207,11 +208,13 @@ def main(argv=None):
     os.makedirs(args.out, exist_ok=True)
 
     from particle_sim.dds import apply_fastdds_profile
+    from particle_sim.malloc_tuning import keep_frame_buffers
 
     os.environ['ROS_DOMAIN_ID'] = str(args.domain)
     os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = args.discovery_range
     env = dict(os.environ, PYTHONUNBUFFERED='1')  # each node applies the profile that fits it
     apply_fastdds_profile(role='reader')  # this monitor receives the frames
+    keep_frame_buffers()  # as every node does (node_main.run)
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
 
@@ -220,6 +223,7 @@ def main(argv=None):
     mon = Monitor(node)
     ex = SingleThreadedExecutor()
     ex.add_node(node)
+    gc.freeze()  # as every node does
     procs = start_nodes(args, env)
     pids = {name: p.pid for name, p in procs.items()}
     print(f'soak: domain {args.domain}, {args.particles} particles, {args.duration:g} s; '

@@ -69,8 +69,7 @@ def test_pipe_sends_in_order_and_recycles_two_frames():
         f = _frame(pipe, k)
         seen.add(id(f))
         pipe.submit(f)
-    assert pipe.drain()
-    pipe.stop()
+    pipe.stop()  # sends what is queued first
     assert [int.from_bytes(s[:4], 'little') for s in send.sent] == list(range(20))
     assert len(seen) <= 2  # frames come back to the pool; nothing is allocated per step
     n, ms = pipe.take_stats()
@@ -108,7 +107,6 @@ def test_pipe_reports_a_failed_send_and_keeps_going():
     pipe = FramePipe(send, on_error=errors.append)
     for k in range(3):
         pipe.submit(_frame(pipe, k))
-    assert pipe.drain()
     pipe.stop()
     assert len(calls) == 3 and [str(e) for e in errors] == ['boom']
 
@@ -178,7 +176,7 @@ def test_raw_publisher_sends_the_buffer_unchanged_both_ways(ros):
     f.colors[:] = 0.5
     f.set_stamp(7, 8)
     raw.publish(f.buffer)
-    assert raw.wait_acked(5.0)
+    ros.spin_until(lambda: got, what='the direct message')
     fallback = RawPublisher(pub)
     fallback._direct = False
     f.set_stamp(9, 10)
