@@ -59,19 +59,16 @@ class FramePipe:
     def _run(self):
         while True:
             frame = self._ready.get()
+            if frame is _STOP:
+                return
+            t0 = time.perf_counter()
             try:
-                if frame is _STOP:
-                    return
-                t0 = time.perf_counter()
-                try:
-                    self._send(frame.buffer)
-                except Exception as e:  # noqa: BLE001 - report, keep the sender alive
-                    if self._on_error:
-                        self._on_error(e)
-                dt = time.perf_counter() - t0
-                with self._lock:
-                    self._sent += 1
-                    self._send_s += dt
-                self._free.put(frame)
-            finally:
-                self._ready.task_done()
+                self._send(frame.buffer)
+            except Exception as e:  # noqa: BLE001 - report, keep the sender alive
+                if self._on_error:
+                    self._on_error(e)
+            dt = time.perf_counter() - t0
+            with self._lock:
+                self._sent += 1
+                self._send_s += dt
+            self._free.put(frame)
