@@ -1,11 +1,19 @@
-# The two entry points: `make demo` and `make test`. Both set up .venv on first use.
+# The two entry points: `make demo` and `make test`. Both set up a venv on first use: .venv
+# for ROS 2 Jazzy (the default), .venv-kilted for `make test ROS_DISTRO=kilted`.
 PY      ?= python3
-VENV    := .venv
+ROS_DISTRO ?= jazzy
+REQS    := requirements-$(ROS_DISTRO).txt
+ifeq ($(wildcard $(REQS)),)
+$(error ROS_DISTRO=$(ROS_DISTRO): there is no $(REQS); use ROS_DISTRO=jazzy or ROS_DISTRO=kilted)
+endif
+VENV    := $(if $(filter jazzy,$(ROS_DISTRO)),.venv,.venv-$(ROS_DISTRO))
 BIN     := $(VENV)/bin
 STAMP   := $(VENV)/.installed
 APT_PKGS := libegl1 libgl1-mesa-dri libopengl0 xvfb xauth iproute2
 DURATION ?= 10
 SOAK_DURATION ?= 600
+# The nodes and tests read it (particle_sim/transport/distro.py), so it must match the venv.
+export ROS_DISTRO
 
 .PHONY: demo test lint pytest bench venv system-deps clean
 
@@ -18,11 +26,12 @@ test: $(STAMP)
 
 venv: $(STAMP)
 
-$(STAMP): requirements-jazzy.txt requirements-dev.txt setup.py setup.cfg package.xml
+$(STAMP): $(REQS) requirements-pip.txt requirements-workspace.txt requirements-dev.txt \
+		setup.py setup.cfg package.xml
 	@$(MAKE) --no-print-directory system-deps
 	test -x $(BIN)/python || $(PY) -m venv $(VENV)
 	$(BIN)/pip install -q --upgrade pip
-	$(BIN)/pip install -q -r requirements-dev.txt
+	$(BIN)/pip install -q -r $(REQS) -r requirements-dev.txt
 	$(BIN)/pip install -q -e .
 	touch $(STAMP)
 
@@ -54,4 +63,4 @@ bench: $(STAMP)
 	$(BIN)/python -m benchmarks.soak --duration $(SOAK_DURATION)
 
 clean:
-	rm -rf $(VENV) build install log out
+	rm -rf .venv .venv-kilted build install log out

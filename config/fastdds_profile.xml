@@ -9,7 +9,7 @@
   whole frames, so same-host traffic is one copy per frame. UDPv4 stays listed so discovery and
   cross-host traffic keep working. See docs/PERFORMANCE.md for the measurements.
 -->
-<profiles xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
+<profiles xmlns="http://www.eprosima.com">
   <transport_descriptors>
     <transport_descriptor>
       <transport_id>particle_sim_shm</transport_id>

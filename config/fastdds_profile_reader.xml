@@ -6,7 +6,7 @@
   shared memory, without a 64 MB segment of their own. test/test_sim_dds_profile.py keeps the
   three profiles in step.
 -->
-<profiles xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
+<profiles xmlns="http://www.eprosima.com">
   <transport_descriptors>
     <transport_descriptor>
       <transport_id>particle_sim_shm</transport_id>

@@ -8,7 +8,7 @@
   ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST, rmw_fastrtps adds a shared-memory transport itself.
   test/test_sim_dds_profile.py keeps the QoS of the three profiles in step.
 -->
-<profiles xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
+<profiles xmlns="http://www.eprosima.com">
   <transport_descriptors>
     <transport_descriptor>
       <transport_id>particle_sim_udp</transport_id>

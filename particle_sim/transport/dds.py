@@ -6,8 +6,11 @@ participant it creates reads the profile. A profile the user already set is left
 
 import os
 
-# Fast DDS 2.x (Jazzy) reads the first name; 3.x (Kilted) reads the second.
-PROFILE_ENV_VARS = ('FASTRTPS_DEFAULT_PROFILES_FILE', 'FASTDDS_DEFAULT_PROFILES_FILE')
+from particle_sim.transport.distro import PROFILE_VARIABLE, profile_variables
+
+# Both names: Fast DDS 2.x (Jazzy) reads the first, 3.x (Kilted) the second. A profile the
+# user set in either is kept; ours goes in the one this distro's Fast DDS reads.
+PROFILE_ENV_VARS = tuple(PROFILE_VARIABLE.values())
 # One profile per role; all list UDPv4, so every node talks to every other.
 PROFILES = {
     'large': 'fastdds_profile.xml',  # sends big frames: a 64 MB shared-memory segment
@@ -43,8 +46,10 @@ def profile_path(role='large'):
 
 
 def apply_fastdds_profile(environ=None, role='large'):
-    """Point the Fast DDS profile variables at the shipped file, unless one is already set.
+    """Point the Fast DDS profile variable at the shipped file, unless one is already set.
 
+    Sets exactly the variable this distro's Fast DDS reads (both when the distro is unknown:
+    setting the 2.x name on 3.x only adds a deprecation line to every node's output).
     Returns the profile path in effect, or None when the user's own setting was kept.
     Works on ``os.environ`` by default, or on a dict (for child-process environments).
     """
@@ -54,6 +59,6 @@ def apply_fastdds_profile(environ=None, role='large'):
     path = profile_path(role)
     if not os.path.isfile(path):
         return None
-    for name in PROFILE_ENV_VARS:
+    for name in profile_variables(env):
         env[name] = path
     return path

@@ -34,7 +34,9 @@ def test_curve_animator_talks_over_udp_and_maps_no_shared_memory(ros):
                          text=True, timeout=90)
     assert out.stdout.strip() == '5', (out.stdout, out.stderr, ros.logs())
     maps = open(f'/proc/{anim.pid}/maps').read()
-    assert '/dev/shm/fastrtps_' not in maps, 'the animator maps a shared-memory segment'
+    # segment names: fastrtps_* with Fast DDS 2 (Jazzy), fastdds_* with 3 (Kilted)
+    assert not any(f'/dev/shm/{p}_' in maps for p in ('fastrtps', 'fastdds')), \
+        'the animator maps a shared-memory segment'
     # and it says so at start-up, in its one tuning line
     assert f'process tuning: Fast DDS profile {profile_path("udp")} (role udp)' in ros.logs()
 
@@ -62,7 +64,8 @@ def test_reader_profile_nodes_receive_frames_bigger_than_their_segment(ros):
     """A sender's segment holds what it sends, so a reader-profile node (4 MB segment) still
     gets 4.8 MB frames from the simulator (64 MB segment)."""
 
-    ros.start('simulator', '--ros-args', '-p', 'particle_count:=60000', '-p', 'step_rate:=10.0')
+    sim = ros.start('simulator', '--ros-args', '-p', 'particle_count:=60000',
+                    '-p', 'step_rate:=10.0')
     env = ros.env()
     for var in ('FASTRTPS_DEFAULT_PROFILES_FILE', 'FASTDDS_DEFAULT_PROFILES_FILE'):
         env.pop(var, None)
@@ -72,3 +75,16 @@ def test_reader_profile_nodes_receive_frames_bigger_than_their_segment(ros):
     assert lines[0] == profile_path('reader'), out.stderr
     count, smallest = map(int, lines[1].split())
     assert count == 5 and smallest > 4 * 2**20, (out.stdout, ros.logs())  # > the segment
+    # The simulator's Fast DDS (2.x or 3.x) applied its profile: a 64 MB segment, not 0.5 MB.
+    assert max(shm_segment_sizes(sim.pid)) >= 64 * 2**20, ros.logs()
+
+
+def shm_segment_sizes(pid):
+    """Sizes [bytes] of the Fast DDS shared-memory segments process ``pid`` maps."""
+    sizes = [0]
+    for line in open(f'/proc/{pid}/maps'):
+        parts = line.split()
+        if len(parts) >= 6 and parts[5].startswith(('/dev/shm/fastrtps_', '/dev/shm/fastdds_')):
+            lo, hi = (int(x, 16) for x in parts[0].split('-'))
+            sizes.append(hi - lo)
+    return sizes

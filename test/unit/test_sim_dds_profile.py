@@ -1,10 +1,19 @@
 """The shipped Fast DDS profiles: big SHM segments plus UDPv4, builtin transports off (static)."""
 
+import glob
+import os
+import sys
 import xml.etree.ElementTree as ET
 
-from particle_sim.transport.dds import apply_fastdds_profile, profile_path
+import pytest
 
-NS = {'f': 'http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles'}
+from particle_sim.transport import distro
+from particle_sim.transport.dds import PROFILES, apply_fastdds_profile, profile_path
+
+# Fast DDS 3's schema namespace (fastdds_profiles.xsd). Fast DDS 2.14's parser ignores the
+# namespace, so Jazzy applies the same files (test/integration/test_dds_roles.py maps them).
+FASTDDS3_NS = 'http://www.eprosima.com'
+NS = {'f': FASTDDS3_NS}
 
 
 def test_profile_lists_shm_64mb_and_udpv4_and_disables_builtins():
@@ -25,13 +34,35 @@ def test_profile_lists_shm_64mb_and_udpv4_and_disables_builtins():
         assert e.findtext('f:historyMemoryPolicy', namespaces=NS) == 'PREALLOCATED_WITH_REALLOC'
 
 
-def test_every_executable_points_both_variables_at_it_unless_set():
-    env = {}
+@pytest.mark.parametrize('role', sorted(PROFILES))
+def test_every_profile_is_in_the_fast_dds_3_namespace(role):
+    root = ET.parse(profile_path(role)).getroot()
+    assert root.tag == f'{{{FASTDDS3_NS}}}profiles'
+    # the schema shipped with Fast DDS 3 (the Kilted wheels) says the same
+    for xsd in glob.glob(os.path.join(sys.prefix, 'share', 'fastdds', 'fastdds_profiles.xsd')):
+        assert ET.parse(xsd).getroot().get('targetNamespace') == FASTDDS3_NS
+
+
+@pytest.mark.parametrize('name, variable', [('jazzy', 'FASTRTPS_DEFAULT_PROFILES_FILE'),
+                                            ('kilted', 'FASTDDS_DEFAULT_PROFILES_FILE')])
+def test_the_profile_goes_in_the_one_variable_this_distros_fast_dds_reads(name, variable):
+    env = {'ROS_DISTRO': name}
     assert apply_fastdds_profile(env) == profile_path()
-    assert env['FASTRTPS_DEFAULT_PROFILES_FILE'] == env['FASTDDS_DEFAULT_PROFILES_FILE']
-    mine = {'FASTDDS_DEFAULT_PROFILES_FILE': '/my/profile.xml'}
+    assert env == {'ROS_DISTRO': name, variable: profile_path()}
+    mine = {'ROS_DISTRO': name, 'FASTDDS_DEFAULT_PROFILES_FILE': '/my/profile.xml'}
     assert apply_fastdds_profile(mine) is None and mine == {
-        'FASTDDS_DEFAULT_PROFILES_FILE': '/my/profile.xml'}
+        'ROS_DISTRO': name, 'FASTDDS_DEFAULT_PROFILES_FILE': '/my/profile.xml'}
+
+
+def test_the_distro_comes_from_ros_distro_or_else_the_installed_rclpy():
+    assert distro.ros_distro({'ROS_DISTRO': 'Kilted'}) == 'kilted'
+    major = int(distro.rclpy_version().split('.')[0])
+    assert distro.ros_distro({}) == distro.RCLPY_MAJOR[major]  # this venv's wheels
+    # an unknown distro: the library decides, and failing that both variables are set
+    env = {'ROS_DISTRO': 'rolling', 'LD_LIBRARY_PATH': ''}
+    assert distro.profile_variables(env) in (('FASTRTPS_DEFAULT_PROFILES_FILE',),
+                                             ('FASTDDS_DEFAULT_PROFILES_FILE',))
+    assert distro.fastdds_major(env) == distro.FASTDDS_MAJOR[distro.ros_distro({})]
 
 
 def test_small_profile_is_udp_only_with_the_same_qos():
