@@ -15,15 +15,14 @@
     mass_spread: 0.3          # masses are uniform in mean +- spread (kept > 0) [kg]
     ejection_velocity: [0.8, 1.2, 2.5]   # mean ejection velocity [m/s]
     ejection_spread: 1.0      # standard deviation around the mean, per axis [m/s]
-    lifetime_min: 120         # lifetime range of new particles [steps]
-    lifetime_max: 480
+    lifetime_range: [120, 480]   # [min, max] lifetime of new particles [steps]
     emitter_position: [-3.0, 0.0, 0.3]   # [m]
     attractor_position: [1.5, 0.0, 2.5]  # [m]
     capture_radius: 0.12      # respawn when this close to the attractor [m]
     far_distance: 25.0        # respawn when this far from the scene centre [m]
     scene_center: [0.0, 0.0, 0.0]        # centre for far_distance [m]
-    obstacle_centers: [-1.2, 0.0, 1.6, 0.8, 1.0, 1.0, 0.6, -1.1, 1.9, 2.8, 0.2, 1.0]  # 3 per sphere [m]
-    obstacle_radii: [0.55, 0.45, 0.4, 0.5]   # one per sphere [m]
+    # spheres, x y z radius each [m]; any number, [] for none
+    obstacles: [-1.2, 0.0, 1.6, 0.55,  0.8, 1.0, 1.0, 0.45,  0.6, -1.1, 1.9, 0.4,  2.8, 0.2, 1.0, 0.5]
     collision_mode: push_out          # push_out or inward_only
     collision_detection: continuous   # discrete or continuous
     backend: auto             # auto, numpy or numba

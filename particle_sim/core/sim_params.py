@@ -2,15 +2,31 @@
 
 import dataclasses
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, List, Tuple
 
 import numpy as np
 
 from particle_sim.core.limits import COLLISION_DETECTIONS, COLLISION_MODES
 
+SPHERE = 4  # values per sphere in a flat list: x, y, z [m], radius [m]
+
 
 def _vec3(value: Any) -> np.ndarray:
     return np.asarray(value, dtype=np.float64).reshape(3)
+
+
+def spheres(flat: Any) -> Tuple[np.ndarray, np.ndarray]:
+    """A flat ``[x, y, z, r, ...]`` list (the ``obstacles`` parameter) -> (centres (M, 3) [m],
+    radii (M,) [m]); its length must be a multiple of 4."""
+    a = np.asarray(flat, dtype=np.float64).reshape(-1, SPHERE)
+    return a[:, :3].copy(), a[:, 3].copy()
+
+
+def flat_spheres(centers: Any, radii: Any) -> List[float]:
+    """(centres (M, 3) [m], radii (M,) [m]) -> the flat list ``[x, y, z, r, ...]``."""
+    c = np.asarray(centers, dtype=np.float64).reshape(-1, 3)
+    r = np.asarray(radii, dtype=np.float64).reshape(-1, 1)
+    return [float(x) for x in np.hstack([c, r]).ravel()]
 
 
 @dataclass(frozen=True)

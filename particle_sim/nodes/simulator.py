@@ -27,7 +27,7 @@ from particle_sim.core.system import ParticleSystem
 from particle_sim.ros import params
 from particle_sim.ros.diagnostics import Diagnostics
 from particle_sim.ros.node_main import StartupError, run
-from particle_sim.ros.simulator_params import SPECS, cross_check
+from particle_sim.ros.simulator_params import REPLACED, SPECS, SPHERE, cross_check
 from particle_sim.simulation.inputs import Inputs, to_sim_params
 from particle_sim.simulation.stepper import Stepper
 from particle_sim.transport import qos, tuning
@@ -45,7 +45,7 @@ class SimulatorNode(Node):
 
     def __init__(self):
         super().__init__('simulator')
-        self.values = params.declare(self, SPECS)
+        self.values = params.declare(self, SPECS, REPLACED)
         self._validated = None  # (changed, SimParams) of the batch the on-set check passed
         # Judge the start-up values with the same messages as a live set, before building.
         params.install(self, SPECS, self.values, cross_check, self._validate, self._apply)
@@ -59,7 +59,7 @@ class SimulatorNode(Node):
             raise StartupError(str(e)) from None
 
         self.seg_pub = self.create_publisher(MarkerArray, 'particles/segments', qos.SEGMENTS)
-        seg_raw = RawPublisher(self.seg_pub)
+        seg_raw = RawPublisher(self.seg_pub, log=self.get_logger().warning)
         # Frames go out from a sender thread while the next step runs (see frame_pipe).
         self._pipe = FramePipe(seg_raw.publish, on_error=lambda e: self.get_logger().error(
             f'publishing particles/segments failed: {e!r}', throttle_duration_sec=1.0))
@@ -88,7 +88,7 @@ class SimulatorNode(Node):
         self.stepper.start()
         self.get_logger().info(
             f'stepping {system.count} particles at {v["step_rate"]:g} Hz, '
-            f'{len(v["obstacle_radii"])} obstacles, backend {system.backend}')
+            f'{len(v["obstacles"]) // SPHERE} obstacles, backend {system.backend}')
 
     # --- parameters (executor thread) --------------------------------------------------------
 
@@ -117,15 +117,15 @@ class SimulatorNode(Node):
         try:
             frame_id, xyz = parse_point_stamped(buf)
         except CodecError as e:
-            self.get_logger().warn(f'setpoints/{key}: {e}', throttle_duration_sec=WARN_THROTTLE)
+            self.get_logger().warning(f'setpoints/{key}: {e}', throttle_duration_sec=WARN_THROTTLE)
             return
         if not finite(xyz):
-            self.get_logger().warn(f'setpoints/{key}: ignoring non-finite point {xyz}',
-                                   throttle_duration_sec=WARN_THROTTLE)
+            self.get_logger().warning(f'setpoints/{key}: ignoring non-finite point {xyz}',
+                                      throttle_duration_sec=WARN_THROTTLE)
             return
         ours = self.inputs.live['frame_id']
         if frame_id and frame_id != ours:
-            self.get_logger().warn(
+            self.get_logger().warning(
                 f"setpoints/{key}: frame '{frame_id}' taken as '{ours}' "
                 '(no TF lookup)', throttle_duration_sec=WARN_THROTTLE)
         self.inputs.set_setpoint(key, np.array(xyz))
@@ -135,11 +135,11 @@ class SimulatorNode(Node):
         try:
             mass = parse_float64(buf)
         except CodecError as e:
-            self.get_logger().warn(f'setpoints/mass: {e}', throttle_duration_sec=WARN_THROTTLE)
+            self.get_logger().warning(f'setpoints/mass: {e}', throttle_duration_sec=WARN_THROTTLE)
             return
         if not (np.isfinite(mass) and mass > 0):
-            self.get_logger().warn(f'setpoints/mass: ignoring {mass} (need finite and > 0)',
-                                   throttle_duration_sec=WARN_THROTTLE)
+            self.get_logger().warning(f'setpoints/mass: ignoring {mass} (need finite and > 0)',
+                                      throttle_duration_sec=WARN_THROTTLE)
             return
         self.inputs.set_setpoint('mass', mass)
 

@@ -3,15 +3,43 @@
 Imports only the core's choices and :class:`~particle_sim.ros.spec.Spec` (no ROS), so the table
 can be read and checked anywhere. The values become SimParams in
 :func:`particle_sim.simulation.inputs.to_sim_params`.
+
+Values that must agree with each other live in one parameter, so that every single set, as
+``ros2 param set`` and ``ros2 param load`` send them (one parameter per call), is consistent
+on its own: the spheres are ``obstacles``, a flat ``[x, y, z, radius, ...]`` list (any number
+of spheres in one set, ``[]`` for none), and the lifetime range is ``lifetime_range``,
+``[min, max]``. No rule spans two parameters.
 """
 
-from typing import Any, Mapping, Optional, Tuple
+from typing import Any, Mapping, Optional, Sequence, Tuple
 
 from particle_sim.core.colors import COLOR_MODES
 from particle_sim.core.limits import BACKENDS, COLLISION_DETECTIONS, COLLISION_MODES
+from particle_sim.core.sim_params import SPHERE
 from particle_sim.ros.spec import Spec
 
 MAX_PARTICLES = 10_000_000
+
+
+def check_obstacles(values: Sequence[float]) -> Optional[str]:
+    """``obstacles`` holds whole spheres, each radius > 0; a reason or None."""
+    if len(values) % SPHERE:
+        return (f'obstacles must hold 4 values per sphere (x, y, z, radius): got '
+                f'{len(values)} values, {len(values) // SPHERE} spheres and '
+                f'{len(values) % SPHERE} left over')
+    for i, r in enumerate(list(values)[SPHERE - 1::SPHERE]):
+        if not r > 0:
+            return f'obstacles: sphere {i} (values {SPHERE * i}..{SPHERE * i + 3}) has ' \
+                f'radius {r}; it must be > 0'
+    return None
+
+
+def check_range(values: Sequence[int]) -> Optional[str]:
+    """``[min, max]`` with min <= max."""
+    lo, hi = values
+    return None if lo <= hi else f'lifetime_range must be [min, max] with min <= max, got ' \
+        f'[{lo}, {hi}]'
+
 
 SPECS: Tuple[Spec, ...] = (
     Spec('dt', float, 0.01666, 'Delta, the physics step length.', lo=0.0, hi=1.0,
@@ -34,10 +62,10 @@ SPECS: Tuple[Spec, ...] = (
          length=3, units='m/s'),
     Spec('ejection_spread', float, 0.8, 'Standard deviation of the ejection velocity, per '
          'axis.', lo=0.0, hi=1e4, units='m/s'),
-    Spec('lifetime_min', int, 120, 'Shortest lifetime of a new particle.', lo=1, hi=10**9,
-         units='steps'),
-    Spec('lifetime_max', int, 480, 'Longest lifetime of a new particle.', lo=1, hi=10**9,
-         units='steps'),
+    Spec('lifetime_range', 'integer[]', [120, 480], 'Shortest and longest lifetime of a new '
+         'particle, [min, max]; lifetimes are uniform in between.', lo=1, hi=10**9, length=2,
+         units='steps', rule=check_range,
+         constraints='Two integers [min, max], 1 <= min <= max <= 1000000000.'),
     Spec('emitter_position', 'double[]', [-3.0, 0.0, 0.3], 'Where particles (re)spawn.',
          length=3, units='m'),
     Spec('attractor_position', 'double[]', [1.5, 0.0, 2.5], 'Position of the attractor.',
@@ -48,10 +76,10 @@ SPECS: Tuple[Spec, ...] = (
          lo=0.0, hi=1e4, units='m'),
     Spec('far_distance', float, 25.0, 'Respawn a particle this far from scene_center.',
          lo=0.0, hi=1e9, positive=True, units='m'),
-    Spec('obstacle_centers', 'double[]', [], 'Sphere centres, a flat list of x, y, z per '
-         'sphere (3 x the number of obstacle_radii).', units='m'),
-    Spec('obstacle_radii', 'double[]', [], 'One radius per sphere, each > 0.', positive=True,
-         units='m'),
+    Spec('obstacles', 'double[]', [], 'Spherical obstacles, a flat list of x, y, z, radius '
+         'per sphere; [] for none.', units='m', rule=check_obstacles,
+         constraints='4 finite values per sphere (x, y, z, radius), each radius > 0; '
+         'any number of spheres.'),
     Spec('collision_mode', str, 'push_out', 'Collision response.', choices=COLLISION_MODES),
     Spec('collision_detection', str, 'discrete', 'Collision test: after the step, or swept '
          'along the segment.', choices=COLLISION_DETECTIONS),
@@ -81,13 +109,11 @@ SPECS: Tuple[Spec, ...] = (
 
 def cross_check(v: Mapping[str, Any]) -> Optional[str]:
     """Rules between parameters, on the merged candidate dict; a reason or None."""
-    if v['lifetime_min'] > v['lifetime_max']:
-        return (f"lifetime_min ({v['lifetime_min']}) must be <= lifetime_max "
-                f"({v['lifetime_max']})")
-    n_c, n_r = len(v['obstacle_centers']), len(v['obstacle_radii'])
-    if n_c != 3 * n_r:
-        return (f'obstacle_centers must hold 3 values per sphere: got {n_c} values for '
-                f'{n_r} obstacle_radii (need {3 * n_r}); set both together')
     if not v['frame_id']:
         return 'frame_id must not be empty'
     return None
+
+
+# Parameters of earlier versions, and what replaced them (a start-up with one is refused).
+REPLACED = {'obstacle_centers': 'obstacles', 'obstacle_radii': 'obstacles',
+            'lifetime_min': 'lifetime_range', 'lifetime_max': 'lifetime_range'}

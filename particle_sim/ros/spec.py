@@ -7,19 +7,23 @@ checked anywhere (the viewer's panel takes its choices from them).
 
 import math
 from dataclasses import dataclass
-from typing import Any, Optional, Sequence
+from typing import Any, Callable, Optional, Sequence
+
+NUMBER_ARRAYS = ('double[]', 'integer[]')
 
 
 @dataclass(frozen=True)
 class Spec:
     """One parameter: name, default, meaning, and the limits the on-set callback enforces.
 
-    ``kind`` is ``bool``, ``int``, ``float``, ``str``, ``'double[]'`` or ``'string[]'``.
-    ``lo``/``hi`` bound a number (or every element of a double array), ``length`` fixes an
-    array's length, ``choices`` lists the allowed strings, ``positive`` excludes zero.
-    ``limits_reason`` says why the bounds are where they are; it ends every range refusal.
-    ``name_kind`` (``topic`` or ``node_path``) makes each string a ROS name of that kind,
-    judged by rclpy's validators in :mod:`particle_sim.ros.params`.
+    ``kind`` is ``bool``, ``int``, ``float``, ``str``, ``'double[]'``, ``'integer[]'`` or
+    ``'string[]'``. ``lo``/``hi`` bound a number (or every element of a number array),
+    ``length`` fixes an array's length, ``choices`` lists the allowed strings, ``positive``
+    excludes zero. ``rule(value)`` returns a reason for what the rest cannot say (the order of
+    a range, the shape of a list of spheres), and ``constraints`` says it in words for
+    ``ros2 param describe``. ``limits_reason`` says why the bounds are where they are; it
+    ends every range refusal. ``name_kind`` (``topic`` or ``node_path``) makes each string a
+    ROS name of that kind, judged by rclpy's validators in :mod:`particle_sim.ros.params`.
     """
 
     name: str
@@ -35,17 +39,21 @@ class Spec:
     units: str = ''
     limits_reason: str = ''
     name_kind: Optional[str] = None
+    rule: Optional[Callable[[Any], Optional[str]]] = None
+    constraints: str = ''
 
     def check(self, value: Any) -> Optional[str]:
         """Return None when ``value`` is acceptable, else the reason it is not."""
         reason = self._check(value)
         if reason and self.limits_reason and 'must be' in reason:
             reason = f'{reason}: {self.limits_reason}'
+        if reason is None and self.rule is not None:
+            reason = self.rule(value)
         return reason
 
     def _check(self, value: Any) -> Optional[str]:
         name = self.name
-        if self.kind in (float, 'double[]'):
+        if self.kind in (float, *NUMBER_ARRAYS):
             values = [value] if self.kind is float else list(value)
             if self.length is not None and len(values) != self.length:
                 return f'{name} must have exactly {self.length} values, got {len(values)}'
@@ -55,9 +63,9 @@ class Spec:
                 if self.positive and x <= 0:
                     return f'{name} must be > 0, got {x}'
                 if self.lo is not None and x < self.lo:
-                    return f'{name} must be >= {self.lo}, got {x}'
+                    return f'{name} must be >= {self._bound(self.lo)}, got {x}'
                 if self.hi is not None and x > self.hi:
-                    return f'{name} must be <= {self.hi}, got {x}'
+                    return f'{name} must be <= {self._bound(self.hi)}, got {x}'
         elif self.kind is int:
             if self.positive and value <= 0:
                 return f'{name} must be > 0, got {value}'
@@ -68,6 +76,9 @@ class Spec:
         elif self.kind is str and self.choices and value not in self.choices:
             return f"{name} must be one of {', '.join(self.choices)}, got '{value}'"
         return None
+
+    def _bound(self, x: float) -> Any:
+        return int(x) if self.kind == 'integer[]' else x
 
 
 def choices(specs: Sequence[Spec], name: str) -> Sequence[str]:

@@ -10,9 +10,7 @@ import threading
 import time
 from typing import Any, Dict, Mapping, Optional, Tuple
 
-import numpy as np
-
-from particle_sim.core.sim_params import SimParams
+from particle_sim.core.sim_params import SimParams, spheres
 
 # setpoint topic key -> (the parameter it overrides, the SimParams field it sets)
 SETPOINTS = {'emitter': ('emitter_position', 'emitter'),
@@ -20,24 +18,22 @@ SETPOINTS = {'emitter': ('emitter_position', 'emitter'),
              'mass': ('mass_mean', 'mass_mean'),
              'ejection': ('ejection_velocity', 'ejection_velocity')}
 # Parameters drawn in scene/markers: a change republishes it.
-SCENE_NAMES = frozenset(('emitter_position', 'attractor_position', 'obstacle_centers',
-                         'obstacle_radii', 'wind', 'capture_radius', 'scene_center',
-                         'frame_id'))
+SCENE_NAMES = frozenset(('emitter_position', 'attractor_position', 'obstacles', 'wind',
+                         'capture_radius', 'scene_center', 'frame_id'))
 SETPOINT_MIN_GAP = 0.001  # [s] setpoints closer than this are followed by a nap
 
 
 def to_sim_params(v: Mapping[str, Any]) -> SimParams:
     """A :class:`SimParams` from the simulator's parameter values ``v`` (raises ValueError)."""
+    centers, radii = spheres(v['obstacles'])
     return SimParams(
         dt=v['dt'], k1=v['k1'], k2=v['k2'], wind=v['wind'], restitution=v['restitution'],
         emitter=v['emitter_position'], attractor=v['attractor_position'],
         scene_center=v['scene_center'], capture_radius=v['capture_radius'],
         far_distance=v['far_distance'], mass_mean=v['mass_mean'],
         mass_spread=v['mass_spread'], ejection_velocity=v['ejection_velocity'],
-        ejection_spread=v['ejection_spread'], lifetime_min=v['lifetime_min'],
-        lifetime_max=v['lifetime_max'],
-        obstacle_centers=np.asarray(v['obstacle_centers'], dtype=float).reshape(-1, 3),
-        obstacle_radii=np.asarray(v['obstacle_radii'], dtype=float),
+        ejection_spread=v['ejection_spread'], lifetime_min=v['lifetime_range'][0],
+        lifetime_max=v['lifetime_range'][1], obstacle_centers=centers, obstacle_radii=radii,
         collision_mode=v['collision_mode'], collision_detection=v['collision_detection'])
 
 

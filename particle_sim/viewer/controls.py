@@ -4,7 +4,8 @@ No GL: the panel and the keyboard call these methods, and tests drive them witho
 :class:`RemoteParams` mirrors some parameters of one remote node: it reads them once through
 the standard ``get_parameters`` service, follows ``/parameter_events`` afterwards (so a
 ``ros2 param set`` made elsewhere moves the sliders), and sends changes through
-``set_parameters`` / ``set_parameters_atomically``. A rejected value keeps its ``reason``.
+``set_parameters``, one parameter per request as ``ros2 param set`` does. A rejected value
+keeps its ``reason``.
 
 Sets are coalesced per parameter: while one request is in flight, newer values replace each
 other and only the last is sent, so a dragged slider never queues up requests. Methods are
@@ -25,12 +26,13 @@ from rclpy.parameter import Parameter, parameter_value_to_python
 from rclpy.parameter_client import AsyncParameterClient
 from std_srvs.srv import Trigger
 
+from particle_sim.core.sim_params import SPHERE, flat_spheres, spheres
 from particle_sim.transport import qos
 
 SIMULATOR_PARAMS = ('dt', 'restitution', 'wind', 'k1', 'k2', 'particle_count', 'color_mode',
-                    'obstacle_centers', 'obstacle_radii', 'paused')
+                    'obstacles', 'paused')
 ANIMATOR_PARAMS = ('t_increment', 'paused', 'show_constraints')
-OBSTACLES = '(obstacles)'  # status key of the atomic obstacle_centers + obstacle_radii set
+OBSTACLES = 'obstacles'  # status key of the obstacle edits: one set of the one parameter
 TIMEOUT = 3.0  # [s] before an unanswered request is reported as lost
 
 
@@ -105,10 +107,6 @@ class RemoteParams:
         """Ask the remote node to set ``name``; the outcome lands in ``status[name]``."""
         self._submit(name, {name: value})
 
-    def set_atomically(self, key, values):
-        """Set several parameters as one (all or none); the outcome is ``status[key]``."""
-        self._submit(key, dict(values))
-
     def _submit(self, key, values):
         values = {n: self._typed(n, v) for n, v in values.items()}
         with self._lock:
@@ -136,10 +134,7 @@ class RemoteParams:
         params = [Parameter(n, value=v) for n, v in values.items()]
         self._inflight[key] = (self.clock(), values)
         self.status[key] = Status(None, 'sending', self.clock())
-        if len(values) == 1 and key in values:
-            fut = self.client.set_parameters(params)
-        else:
-            fut = self.client.set_parameters_atomically(params)
+        fut = self.client.set_parameters(params)
         fut.add_done_callback(lambda f, k=key, v=values: self._done(k, v, f))
 
     def _done(self, key, values, future):
@@ -329,17 +324,12 @@ class Controls:
 
     def obstacles(self):
         """(centres (M, 3), radii (M,)) as the panel should show them [m]."""
-        c = np.asarray(self.sim.get('obstacle_centers', []), float).reshape(-1, 3)
-        r = np.asarray(self.sim.get('obstacle_radii', []), float)
-        m = min(len(c), len(r))
-        return c[:m], r[:m]
+        flat = list(self.sim.get('obstacles', []))
+        return spheres(flat[:len(flat) - len(flat) % SPHERE])
 
     def set_obstacles(self, centers, radii):
-        """One atomic set of both arrays, so the count always matches."""
-        centers = np.asarray(centers, float).reshape(-1, 3)
-        self.sim.set_atomically(OBSTACLES, {
-            'obstacle_centers': [float(v) for v in centers.ravel()],
-            'obstacle_radii': [float(v) for v in np.asarray(radii, float)]})
+        """One set of ``obstacles``, as ``ros2 param set`` would send it."""
+        self.sim.set(OBSTACLES, flat_spheres(centers, radii))
 
     def move_obstacle(self, i, center):
         c, r = self.obstacles()

@@ -39,7 +39,7 @@ def start_sim(ros, *extra):
     """A small simulator whose short-lived particles stay in view and respawn often."""
     return ros.start('simulator', '--ros-args', '--params-file', PARAMS,
                      '-p', 'particle_count:=1000', '-p', 'step_rate:=30.0',
-                     '-p', 'backend:=numpy', '-p', 'lifetime_min:=15', '-p', 'lifetime_max:=45',
+                     '-p', 'backend:=numpy', '-p', 'lifetime_range:=[15, 45]',
                      *extra)
 
 

@@ -24,7 +24,7 @@ from particle_sim.wire.markers import decode_marker_array
 TOTAL = 1000  # particles over both shards
 STEP_RATE = 60.0
 # Short lives keep every particle near the emitter, in view: lit pixels then follow the count.
-LIFETIME = ['-p', 'lifetime_min:=15', '-p', 'lifetime_max:=45']
+LIFETIME = ['-p', 'lifetime_range:=[15, 45]']
 
 
 def shard_commands(out_dir):

@@ -152,10 +152,13 @@ BAD_VALUES = [
     (Parameter('k1', T.DOUBLE, -1.0), 'k1'),
     (Parameter('k2', T.DOUBLE, -0.5), 'k2'),
     (Parameter('wind', T.DOUBLE_ARRAY, [1.0, 2.0]), 'exactly 3'),
-    (Parameter('obstacle_centers', T.DOUBLE_ARRAY, [0.0, 0.0, 0.0]), 'obstacle_centers'),
-    (Parameter('obstacle_radii', T.DOUBLE_ARRAY, [0.5, 0.0, 0.4, 0.5]), '> 0'),
-    (Parameter('obstacle_radii', T.DOUBLE_ARRAY, [0.5, -1.0, 0.4, 0.5]), '> 0'),
-    (Parameter('lifetime_min', T.INTEGER, 500), 'lifetime_min'),
+    (Parameter('obstacles', T.DOUBLE_ARRAY, [0.0, 0.0, 0.0]), '4 values per sphere'),
+    (Parameter('obstacles', T.DOUBLE_ARRAY, [0.0, 0.0, 1.0, 0.0]), '> 0'),
+    (Parameter('obstacles', T.DOUBLE_ARRAY, [0.0, 0.0, 1.0, 0.5, 1.0, 1.0, 1.0, -1.0]), '> 0'),
+    (Parameter('obstacles', T.DOUBLE_ARRAY, [0.0, math.inf, 1.0, 0.5]), 'finite'),
+    (Parameter('lifetime_range', T.INTEGER_ARRAY, [500, 100]), 'min <= max'),
+    (Parameter('k1', T.STRING, 'strong'), 'Wrong parameter type'),
+    (Parameter('obstacles', T.STRING_ARRAY, ['a', 'b', 'c', 'd']), 'Wrong parameter type'),
     (Parameter('particle_count', T.INTEGER, 0), 'particle_count'),
     (Parameter('particle_count', T.INTEGER, 10_000_001), 'particle_count'),
     (Parameter('collision_mode', T.STRING, 'bounce'), 'push_out'),
@@ -174,11 +177,11 @@ def test_bad_values_are_rejected_and_good_ones_take_effect(ros):
         assert why in res.reason, f'{param.name}: unclear reason {res.reason!r}'
         after = sim.get(param.name)
         assert after == before, f'{param.name} changed after a rejected set'
-    # A radius <= 0 in an atomic set of both lists is refused too, and nothing changes.
-    res = sim.set_atomic(Parameter('obstacle_centers', T.DOUBLE_ARRAY, [0.0, 0.0, 1.0]),
-                         Parameter('obstacle_radii', T.DOUBLE_ARRAY, [0.0]))
+    # An atomic set with one bad value is refused as a whole, and nothing changes.
+    res = sim.set_atomic(Parameter('k1', T.DOUBLE, 2.0),
+                         Parameter('obstacles', T.DOUBLE_ARRAY, [0.0, 0.0, 1.0, 0.0]))
     assert not res.successful and '> 0' in res.reason
-    assert len(sim.get('obstacle_radii')) == 4
+    assert len(sim.get('obstacles')) == 16 and sim.get('k1') == 30.0
     # The node kept its state: still 200 particles, still stepping.
     assert segments_of(sim.next_frames(1)[0]).shape == (200, 2, 3)
 
@@ -190,10 +193,9 @@ def test_bad_values_are_rejected_and_good_ones_take_effect(ros):
     (f,) = decode_marker_array(sim.frames[-1])
     assert f.scale[0] == pytest.approx(0.07)
 
-    # Centres and radii change together in one atomic set; the scene shows the new spheres.
-    res = sim.set_atomic(
-        Parameter('obstacle_centers', T.DOUBLE_ARRAY, [1.0, 2.0, 3.0, -1.0, -2.0, 0.5]),
-        Parameter('obstacle_radii', T.DOUBLE_ARRAY, [0.25, 0.75]))
+    # Any number of spheres in one set; the scene shows the new ones.
+    (res,) = sim.set(Parameter('obstacles', T.DOUBLE_ARRAY,
+                               [1.0, 2.0, 3.0, 0.25, -1.0, -2.0, 0.5, 0.75]))
     assert res.successful, res.reason
 
     def two_spheres():
@@ -215,7 +217,7 @@ def respawn_points(frame):
 
 def test_setpoints_move_the_emitter_and_bad_ones_are_ignored(ros):
     sim = Sim(ros, 'particle_count:=300', 'step_rate:=30.0', 'backend:=numpy',
-              'lifetime_min:=2', 'lifetime_max:=4')
+              'lifetime_range:=[2, 4]')
     pub = ros.node.create_publisher(PointStamped, 'setpoints/emitter', 10)
     mass_pub = ros.node.create_publisher(Float64, 'setpoints/mass', 10)
     ros.spin_until(lambda: pub.get_subscription_count() > 0, 10, 'setpoints/emitter match')
@@ -281,7 +283,7 @@ def test_consecutive_frames_follow_the_euler_recurrence(ros):
     dt, attractor = 0.02, np.array([1.5, 0.0, 2.5])
     sim = Sim(ros, 'particle_count:=200', 'step_rate:=20.0', f'dt:={dt}', 'mass_spread:=0.0',
               'mass_mean:=2.0', 'ejection_spread:=0.0', 'capture_radius:=0.0',
-              'far_distance:=1000000.0', 'lifetime_min:=1000000', 'lifetime_max:=1000000',
+              'far_distance:=1000000.0', 'lifetime_range:=[1000000, 1000000]',
               params_file=False)
     for a, b in euler_pairs(sim, 3):
         err, scale = euler_residual(a, b, dt, 6.0, 0.25, np.array([0.4, 0.0, 0.0]), attractor,
@@ -302,10 +304,14 @@ def test_consecutive_frames_follow_the_euler_recurrence(ros):
 
 def test_a_bad_start_up_value_exits_with_one_clear_line(ros):
     bad_range = ros.start('simulator', '--ros-args', '-p', 'restitution:=2.0')
-    bad_mix = ros.start('simulator', '--ros-args', '-p', 'lifetime_min:=50', '-p',
-                        'lifetime_max:=10')
+    bad_range_order = ros.start('simulator', '--ros-args', '-p', 'lifetime_range:=[50, 10]')
+    old_name = ros.start('simulator', '--ros-args', '-p', 'obstacle_radii:=[0.5]')
+    bad_type = ros.start('simulator', '--ros-args', '-p', 'k1:=strong')
     for proc, words in ((bad_range, ('restitution', '2.0')),
-                        (bad_mix, ('lifetime_min (50) must be <= lifetime_max (10)',))):
+                        (bad_range_order, ('lifetime_range must be [min, max] with min <= '
+                                           'max, got [50, 10]',)),
+                        (old_name, ('obstacle_radii was replaced by obstacles',)),
+                        (bad_type, ('k1', 'strong'))):
         assert proc.wait(30) == 2
         proc.log.seek(0)
         lines = [x for x in proc.log.read().splitlines() if x.strip()]
@@ -346,7 +352,7 @@ def test_paused_freezes_the_particles_and_keeps_publishing(ros):
 def test_ejection_setpoint_sets_the_velocity_of_new_particles(ros):
     dt = 0.02
     sim = Sim(ros, 'particle_count:=300', 'step_rate:=30.0', f'dt:={dt}', 'ejection_spread:=0.0',
-              'lifetime_min:=2', 'lifetime_max:=4', params_file=False)
+              'lifetime_range:=[2, 4]', params_file=False)
     pub = ros.node.create_publisher(Vector3Stamped, 'setpoints/ejection', 10)
     ros.spin_until(lambda: pub.get_subscription_count() > 0, 10, 'setpoints/ejection match')
     target = np.array([0.5, -1.5, 4.0])

@@ -17,10 +17,9 @@ from particle_sim.viewer.controls import OBSTACLES, Controls  # noqa: E402
 @pytest.fixture
 def live(ros):
     sim = ros.start('simulator', '--ros-args', '-p', 'particle_count:=500',
-                    '-p', 'step_rate:=20.0', '-p', 'obstacle_centers:=[0.0, 0.0, 1.0]',
-                    '-p', 'obstacle_radii:=[0.5]')
+                    '-p', 'step_rate:=20.0', '-p', 'obstacles:=[0.0, 0.0, 1.0, 0.5]')
     controls = Controls(ros.node, 'simulator', 'curve_animator')
-    ros.spin_until(lambda: controls.sim.connected and 'obstacle_radii' in controls.sim.values,
+    ros.spin_until(lambda: controls.sim.connected and 'obstacles' in controls.sim.values,
                    20.0, 'the controls to read the simulator parameters')
     assert sim.poll() is None, ros.logs()
     return controls
@@ -62,7 +61,7 @@ def check_bad_value_comes_back_with_its_reason_and_the_value_reverts(ros, live):
     assert sim.status['wind'].ok is False and 'finite' in sim.status['wind'].reason
 
 
-def check_obstacle_edits_are_atomic_sets(ros, live):
+def check_obstacle_edits_are_sets_of_the_one_parameter(ros, live):
     sim = live.sim
     live.add_obstacle((1.0, 2.0, 1.5), 0.3)
     ros.spin_until(lambda: finished(sim, OBSTACLES), 10.0, 'the obstacle add')
@@ -77,6 +76,11 @@ def check_obstacle_edits_are_atomic_sets(ros, live):
     ros.spin_until(lambda: sim.status[OBSTACLES].ok is not None, 10.0, 'the remove')
     assert sim.status[OBSTACLES].ok is True
     assert live.obstacles()[0].tolist() == [[1.0, 2.0, 1.5]]
+    # the simulator holds exactly that, in the one parameter
+    client = AsyncParameterClient(ros.node, 'simulator')
+    fut = client.get_parameters(['obstacles'])
+    ros.spin_until(fut.done, 10.0, 'get_parameters')
+    assert list(fut.result().values[0].double_array_value) == [1.0, 2.0, 1.5, 0.3]
 
 
 def check_panel_follows_parameter_events_from_elsewhere(ros, live):
@@ -107,7 +111,7 @@ def test_good_sets_succeed_coalesce_and_follow_outside_changes(ros, live):
 
 def test_bad_values_and_obstacle_edits(ros, live):
     check_bad_value_comes_back_with_its_reason_and_the_value_reverts(ros, live)
-    check_obstacle_edits_are_atomic_sets(ros, live)
+    check_obstacle_edits_are_sets_of_the_one_parameter(ros, live)
     # The simulator either has a pause switch or the panel says it has none.
     assert 'paused' in live.sim.values or 'paused' in live.sim.missing
 

@@ -11,6 +11,7 @@ from hypothesis import strategies as st
 from conftest import REPO
 from curve_animator import bezier, curve_file
 from curve_animator.curve_file import CurveFileError
+from particle_sim.core.sim_params import spheres
 from particle_sim.transport.dds import config_path
 
 SEVEN = '0 0 0 1 1 1 1\n1 0 0 1 2 1 2\n1 1 0 2 2 1 3\n'
@@ -220,8 +221,7 @@ def test_lively_sample_is_lively():
 def test_lively_emitter_weaves_past_the_obstacles():
     with open(os.path.join(REPO, 'config', 'params.yaml')) as f:
         sim = yaml.safe_load(f)['/**/simulator']['ros__parameters']
-    centers = np.reshape(sim['obstacle_centers'], (-1, 3))
-    radii = np.asarray(sim['obstacle_radii'])
+    centers, radii = spheres(sim['obstacles'])
     ch = curve_file.load(config_path('curves', 'lively.txt')).channels()
     for name in ('emitter', 'attractor'):
         line = bezier.sample(bezier.coefficients(ch[name]), per_segment=200)

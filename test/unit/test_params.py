@@ -1,7 +1,8 @@
 """ros/params.py: the on-set callback only judges, the post-set callback applies."""
 
 import pytest
-from rclpy.parameter import Parameter
+from rcl_interfaces.msg import Parameter as ParameterMsg
+from rclpy.parameter import Parameter, get_parameter_value
 
 from particle_sim.ros import params
 from particle_sim.ros.simulator_params import SPECS as SIMULATOR_SPECS
@@ -17,7 +18,10 @@ class FakeNode:
     """What install() uses of a node: the two callback registrations and a logger."""
 
     def __init__(self):
-        self.on_set, self.post_set, self.errors = [], [], []
+        self.pre_set, self.on_set, self.post_set, self.errors = [], [], [], []
+
+    def add_pre_set_parameters_callback(self, cb):
+        self.pre_set.append(cb)
 
     def add_on_set_parameters_callback(self, cb):
         self.on_set.append(cb)
@@ -51,7 +55,8 @@ def node():
     return n
 
 
-def test_both_callbacks_are_registered(node):
+def test_the_three_callbacks_are_registered(node):
+    assert node.pre_set == [node.cb.pre_set]
     assert node.on_set == [node.cb.on_set] and node.post_set == [node.cb.post_set]
 
 
@@ -100,3 +105,68 @@ def test_choices_come_from_the_specs():
     assert 'uniform' in choices(SIMULATOR_SPECS, 'color_mode')
     with pytest.raises(ValueError):
         choices(SPECS, 'k')
+
+
+T = Parameter.Type
+KINDS = {s.kind: s for s in [Spec('d', float, 1.0, ''), Spec('i', int, 1, ''),
+                             Spec('s', str, '', ''), Spec('da', 'double[]', [], ''),
+                             Spec('ia', 'integer[]', [1, 2], ''),
+                             Spec('sa', 'string[]', [], ''), Spec('b', bool, False, '')]}
+
+
+def cli(text, name='x'):
+    """The Parameter ``ros2 param set /node x TEXT`` sends (the same YAML guess)."""
+    return Parameter.from_parameter_msg(ParameterMsg(name=name, value=get_parameter_value(text)))
+
+
+@pytest.mark.parametrize('kind, text, sent, want_type, want', [
+    (float, '10', T.INTEGER, T.DOUBLE, 10.0),
+    (float, '1e-3', T.STRING, T.DOUBLE, 0.001),  # YAML 1.1 needs a dot for a float
+    (float, '2.5', T.DOUBLE, T.DOUBLE, 2.5),
+    ('double[]', '[]', T.BOOL_ARRAY, T.DOUBLE_ARRAY, []),
+    ('double[]', '[1, 1, 1, 1]', T.INTEGER_ARRAY, T.DOUBLE_ARRAY, [1.0, 1.0, 1.0, 1.0]),
+    ('double[]', '[0, 0, 1.5, 0.5]', T.STRING, T.DOUBLE_ARRAY, [0.0, 0.0, 1.5, 0.5]),
+    ('double[]', '[1e-05, 0.5]', T.STRING, T.DOUBLE_ARRAY, [1e-05, 0.5]),  # str() of a dump
+    ('integer[]', '[]', T.BOOL_ARRAY, T.INTEGER_ARRAY, []),
+    ('integer[]', '[10, 50]', T.INTEGER_ARRAY, T.INTEGER_ARRAY, [10, 50]),
+    (int, '1e5', T.STRING, T.INTEGER, 100000),
+    (int, '300.0', T.DOUBLE, T.INTEGER, 300),
+    ('string[]', '[]', T.BOOL_ARRAY, T.STRING_ARRAY, []),
+    ('string[]', '[a, 1]', T.STRING, T.STRING_ARRAY, ['a', '1']),
+    (str, '42', T.INTEGER, T.STRING, '42'),
+])
+def test_the_clis_spellings_become_the_declared_type(kind, text, sent, want_type, want):
+    p = cli(text)
+    assert p.type_ == sent  # what the CLI really sends
+    got = params.coerce(KINDS[kind], p)
+    assert got.type_ == want_type and list(got.value) == want if isinstance(want, list) \
+        else got.value == want and type(got.value) is type(want)
+
+
+@pytest.mark.parametrize('kind, text', [
+    (float, 'abc'), (float, 'true'), (float, '[1.0]'), (float, 'nan'),
+    ('double[]', '[1, a]'), ('double[]', '[true, false]'), ('double[]', '3.0'),
+    (int, '2.5'), ('integer[]', '[1.5, 2]'), (bool, '1'), (str, 'true'),
+])
+def test_what_is_no_spelling_of_the_type_is_left_for_rclpy_to_refuse(kind, text):
+    p = cli(text)
+    assert params.coerce(KINDS[kind], p) is p
+
+
+def test_pre_set_coerces_only_our_parameters(node):
+    out = node.cb.pre_set([cli('3', 'k'), cli('3', 'use_sim_time'), cli('4', 'lo')])
+    assert [(p.name, p.type_, p.value) for p in out] == [
+        ('k', T.DOUBLE, 3.0), ('use_sim_time', T.INTEGER, 3), ('lo', T.INTEGER, 4)]
+
+
+def test_descriptors_show_type_range_and_array_rules():
+    by_name = {s.name: s for s in SIMULATOR_SPECS}
+    k1 = params.descriptor(by_name['k1'])
+    assert k1.type == T.DOUBLE.value and k1.floating_point_range[0].to_value == 1e6
+    assert k1.description.startswith('Attractor strength')
+    o = params.descriptor(by_name['obstacles'])
+    assert o.type == T.DOUBLE_ARRAY.value and 'radius > 0' in o.additional_constraints
+    lt = params.descriptor(by_name['lifetime_range'])
+    assert lt.type == T.INTEGER_ARRAY.value and 'min <= max' in lt.additional_constraints
+    w = params.descriptor(by_name['wind'])
+    assert w.additional_constraints == 'Exactly 3 values, each finite.'

@@ -27,32 +27,28 @@ def test_params_yaml_covers_every_spec_and_passes_every_check():
     p = to_sim_params(values)
     assert p.obstacle_centers.shape == (4, 3) and p.obstacle_radii.tolist() == [
         0.55, 0.45, 0.4, 0.5]
+    np.testing.assert_array_equal(p.obstacle_centers[1], [0.8, 1.0, 1.0])
+    assert (p.lifetime_min, p.lifetime_max) == (120, 480)
     np.testing.assert_array_equal(p.emitter, [-3.0, 0.0, 0.3])
     assert p.collision_detection == 'continuous' and p.dt == 0.01666
 
 
-def test_cross_checks_name_both_parameters():
-    v = defaults() | {'lifetime_min': 10, 'lifetime_max': 5}
-    assert 'lifetime_min' in cross_check(v) and 'lifetime_max' in cross_check(v)
-    v = defaults() | {'obstacle_centers': [0.0] * 5, 'obstacle_radii': [1.0, 2.0]}
-    reason = cross_check(v)
-    assert 'obstacle_centers' in reason and 'need 6' in reason
-    assert cross_check(defaults() | {'obstacle_centers': [0.0] * 6,
-                                     'obstacle_radii': [1.0, 2.0]}) is None
+def test_no_rule_spans_two_parameters_and_the_one_value_rules_name_the_problem():
+    """Every single set (what ros2 param set / load send) is judged on its own."""
+    assert cross_check(defaults() | {'lifetime_range': [10, 5]}) is None
     assert 'frame_id' in cross_check(defaults() | {'frame_id': ''})
-
-
-def test_each_spec_rejects_what_the_issue_lists():
-    assert BY_NAME['dt'].check(0.0) and BY_NAME['dt'].check(float('nan'))
-    assert BY_NAME['wind'].check([1.0, 2.0]) and BY_NAME['wind'].check([1.0, float('inf'), 0])
-    assert BY_NAME['restitution'].check(1.01) and BY_NAME['restitution'].check(1.0) is None
-    assert BY_NAME['k1'].check(-1e-9) and BY_NAME['k2'].check(-1.0)
-    assert BY_NAME['obstacle_radii'].check([1.0, 0.0])
-    assert BY_NAME['particle_count'].check(0) and BY_NAME['particle_count'].check(10_000_001)
-    assert BY_NAME['particle_count'].check(10_000_000) is None
-    for name in ('collision_mode', 'collision_detection', 'backend', 'color_mode'):
-        assert 'must be one of' in BY_NAME[name].check('nope'), name
-    assert BY_NAME['seed'].read_only and BY_NAME['backend'].read_only
+    r = BY_NAME['lifetime_range']
+    assert r.check([10, 5]) == 'lifetime_range must be [min, max] with min <= max, got [10, 5]'
+    assert r.check([5, 10]) is None and r.check([7, 7]) is None
+    assert r.check([0, 10]) == 'lifetime_range must be >= 1, got 0'
+    assert r.check([5]) == 'lifetime_range must have exactly 2 values, got 1'
+    o = BY_NAME['obstacles']
+    assert o.check([]) is None and o.check([0.0, 0.0, 1.0, 0.5] * 7) is None
+    assert o.check([0.0] * 5) == ('obstacles must hold 4 values per sphere (x, y, z, radius): '
+                                  'got 5 values, 1 spheres and 1 left over')
+    assert o.check([0, 0, 1, 0.5, 1, 1, 1, 0.0]) == (
+        'obstacles: sphere 1 (values 4..7) has radius 0.0; it must be > 0')
+    assert 'finite' in o.check([0, float('nan'), 1, 0.5])
 
 
 def test_scene_markers_draw_what_the_parameters_say():
