@@ -26,7 +26,8 @@ setup(
     data_files=[
         ('share/ament_index/resource_index/packages', ['resource/' + PACKAGE]),
         ('share/' + PACKAGE, ['package.xml']),
-        ('share/' + PACKAGE + '/launch', glob.glob('launch/*')),
+        # *.py only: the launch/__pycache__ that running the file leaves breaks colcon build
+        ('share/' + PACKAGE + '/launch', glob.glob('launch/*.py')),
     ] + tree('config'),
     install_requires=['setuptools'],
     zip_safe=True,
@@ -37,12 +38,13 @@ setup(
     tests_require=['pytest'],
     entry_points={
         'console_scripts': [
-            'simulator = particle_sim.nodes.simulator:main',
-            'curve_animator = curve_animator.node:main',
-            'viewer = particle_sim.nodes.viewer:main',
-            'demo = particle_sim.nodes.demo:main',
-            'recorder = particle_sim.nodes.recorder:main',
-            'player = particle_sim.nodes.player:main',
+            # each through nodes/entry.py: a missing package is one line, not a traceback
+            'simulator = particle_sim.nodes.entry:simulator',
+            'curve_animator = particle_sim.nodes.entry:curve_animator',
+            'viewer = particle_sim.nodes.entry:viewer',
+            'demo = particle_sim.nodes.entry:demo',
+            'recorder = particle_sim.nodes.entry:recorder',
+            'player = particle_sim.nodes.entry:player',
         ],
     },
 )
