@@ -1,8 +1,8 @@
 """Shard scaling: total particles per second with 1, 2 and 4 simulator processes.
 
 ``python -m benchmarks.shards`` starts N ``simulator`` processes as ``demo --shards N``
-does (the layout of particle_sim/transport/shards.py: namespace ``/shard<i>``, seed 1000+i,
-global setpoints and scene), each with ``--per-shard`` particles and a
+does (``ros/launch_plan.shard``: namespace ``/shard<i>``, seed 1000+i, global setpoints and
+scene), each with ``--per-shard`` particles and a
 ``step_rate`` far above what it can reach, so each steps as fast as it can (step, colours,
 CDR encode and publish of ``particles/segments``). After a warm-up it averages every shard's
 achieved ``step_rate_hz`` from ``/diagnostics`` and prints, per N: steps/s per shard, total
@@ -24,6 +24,7 @@ import sys
 import time
 
 from benchmarks.common import add_domain, add_smoke, domains
+from particle_sim.ros import launch_plan
 from particle_sim.ros.processes import stop_processes
 from particle_sim.transport import shards as sharding
 from particle_sim.transport.dds import apply_fastdds_profile, config_path
@@ -33,10 +34,10 @@ MS_KEYS = ('step_ms', 'encode_ms', 'publish_ms')  # per-step costs in the diagno
 
 
 def shard_argv(exe_dir, i, particles, backend):
-    return [os.path.join(exe_dir, 'simulator'), '--ros-args',
-            '--params-file', config_path('params.yaml'), *sharding.ros_args(i),
-            '-p', f'particle_count:={particles}', '-p', f'step_rate:={UNREACHABLE_RATE}',
-            '-p', f'backend:={backend}']
+    """Shard i as the launch file and the demo start it (even alone: /shard0 for every N)."""
+    node = launch_plan.shard(i, {'particle_count': particles, 'step_rate': UNREACHABLE_RATE,
+                                 'backend': backend})
+    return launch_plan.argv(node, exe_dir, config_path('params.yaml'))
 
 
 def measure(shards, particles, seconds, warmup, env, backend, subscribe):

@@ -94,6 +94,15 @@ def size(path: Union[str, 'os.PathLike[str]']) -> int:
         raise CurveFileError(path, 0, str(e)) from None
 
 
+def resolve(path: str, installed_dir: str) -> str:
+    """The file ``path`` names: as given, or a bare name of a curve in ``installed_dir``."""
+    if not os.path.exists(path) and os.path.basename(path) == path:
+        installed = os.path.join(installed_dir, path)
+        if os.path.exists(installed):
+            return installed
+    return path
+
+
 def load(path: Union[str, 'os.PathLike[str]']) -> Curve:
     """Read and parse the file at ``path``; raise :class:`CurveFileError` on any problem."""
     path = os.fspath(path)

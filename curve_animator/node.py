@@ -44,11 +44,7 @@ MESSAGE_TYPES = {'emitter': PointStamped, 'attractor': PointStamped, 'mass': Flo
 
 def resolve(path):
     """The file ``path`` names: as given, or a bare name from the installed curves folder."""
-    if not os.path.exists(path) and os.path.basename(path) == path:
-        installed = config_path('curves', path)
-        if os.path.exists(installed):
-            return installed
-    return path
+    return curve_file.resolve(path, config_path('curves'))
 
 
 file_key = loading.file_key

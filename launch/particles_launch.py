@@ -1,9 +1,13 @@
 """Launch the particle system: ``ros2 launch particle_sim particles_launch.py``.
 
-Arguments: ``curve_file``, ``particle_count``, ``headless``, ``use_viewer`` and ``shards``.
-Every node reads ``config/params.yaml`` and the package's Fast DDS profile (unless the user
-already set a profile). With ``shards:=N`` the simulators run in ``/shard0`` ... ``/shardN-1``,
-share the global setpoints by remapping, and the viewer draws the union of their segments.
+Arguments (``ros2 launch particle_sim particles_launch.py --show-args``): ``curve_file``,
+``particle_count``, ``headless`` (default ``auto``: headless without a display),
+``use_viewer`` and ``shards``. Every node reads ``config/params.yaml``; with ``shards:=N`` the
+simulators run in ``/shard0`` ... ``/shardN-1``, share the global setpoints by remapping, and
+the viewer draws the union of their segments. Which nodes start, with which names, namespaces,
+parameters and remappings, is decided by ``particle_sim.ros.launch_plan`` (also used by
+``demo``); this file only turns that plan into ``launch_ros`` actions. A bad argument stops
+the launch with one line per bad value, e.g. ``shards:=0: must be a whole number from 1 to 64``.
 """
 
 import os
@@ -11,69 +15,26 @@ import os
 from ament_index_python.packages import get_package_share_directory
 from launch import LaunchDescription
 from launch.actions import DeclareLaunchArgument, OpaqueFunction
-from launch.conditions import IfCondition
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
 
-from particle_sim.transport import shards as sharding
-from particle_sim.transport.dds import PROFILE_ENV_VARS, apply_fastdds_profile
+from particle_sim.ros import launch_plan
 
 
-def _profile_env(role):
-    """The package's Fast DDS profile for a node's role (see particle_sim.transport.dds.PROFILES),
-    unless the user already set one."""
-    path = apply_fastdds_profile(dict(os.environ), role=role)
-    return {var: path for var in PROFILE_ENV_VARS} if path else {}
-
-
-def _nodes(context, params):
-    shards = int(LaunchConfiguration('shards').perform(context))
-    count = LaunchConfiguration('particle_count').perform(context)
-    curve = LaunchConfiguration('curve_file').perform(context)
-    headless = LaunchConfiguration('headless').perform(context).lower() in ('1', 'true', 'yes')
-    actions = []
-    for i in range(shards):
-        overrides = {}
-        if count:
-            overrides['particle_count'] = sharding.share(count, shards)
-        remaps = []
-        namespace = ''
-        if shards > 1:
-            namespace = sharding.namespace(i)
-            overrides['seed'] = sharding.seed(i)
-            remaps = sharding.remaps()
-        actions.append(Node(package='particle_sim', executable='simulator', name='simulator',
-                            namespace=namespace, parameters=[params, overrides],
-                            remappings=remaps, output='screen',
-                            additional_env=_profile_env('large')))
-    anim = {'curve_file': curve} if curve else {}
-    actions.append(Node(package='particle_sim', executable='curve_animator',
-                        name='curve_animator', parameters=[params, anim], output='screen',
-                        additional_env=_profile_env('udp')))
-    viewer = {'headless': headless}
-    if shards > 1:
-        viewer['segment_topics'] = sharding.segment_topics(shards)
-        viewer['simulator_node'] = sharding.simulator_node(0)
-    actions.append(Node(package='particle_sim', executable='viewer', name='viewer',
-                        parameters=[params, viewer], output='screen',
-                        additional_env=_profile_env('reader'),
-                        condition=IfCondition(LaunchConfiguration('use_viewer'))))
-    return actions
+def _nodes(context, params_file):
+    values = {name: LaunchConfiguration(name).perform(context)
+              for name, _, _ in launch_plan.ARGUMENTS}
+    options = launch_plan.parse(values)  # LaunchArgumentError: launch prints it, exits 1
+    return [Node(package='particle_sim', executable=n.executable, name=n.name,
+                 namespace=n.namespace, parameters=[params_file, n.parameters],
+                 remappings=list(n.remappings), output='screen')
+            for n in launch_plan.plan(options, os.environ)]
 
 
 def generate_launch_description():
     share = get_package_share_directory('particle_sim')
-    params = os.path.join(share, 'config', 'params.yaml')
-    return LaunchDescription([
-        DeclareLaunchArgument('curve_file', default_value='',
-                              description='curve file for curve_animator (default: sample)'),
-        DeclareLaunchArgument('particle_count', default_value='',
-                              description='total particles, split over the shards'),
-        DeclareLaunchArgument('headless', default_value='false',
-                              description='render PNG frames instead of opening a window'),
-        DeclareLaunchArgument('use_viewer', default_value='true',
-                              description='start the viewer'),
-        DeclareLaunchArgument('shards', default_value='1',
-                              description='number of simulator processes'),
-        OpaqueFunction(function=_nodes, args=[params]),
-    ])
+    params_file = os.path.join(share, 'config', 'params.yaml')
+    return LaunchDescription(
+        [DeclareLaunchArgument(name, default_value=default, description=text)
+         for name, default, text in launch_plan.ARGUMENTS]
+        + [OpaqueFunction(function=_nodes, args=[params_file])])

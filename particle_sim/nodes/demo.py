@@ -17,9 +17,8 @@ import subprocess
 import sys
 import time
 
-from particle_sim.ros import ros_args
+from particle_sim.ros import deps, launch_plan, ros_args
 from particle_sim.ros.processes import stop_processes
-from particle_sim.transport import shards
 from particle_sim.transport.dds import apply_fastdds_profile, config_path
 
 NODES = ('simulator', 'curve_animator', 'viewer')
@@ -61,38 +60,17 @@ def pick_domain(environ, probe_seconds=1.5, tries=5):
     return domain
 
 
-def has_display(environ):
-    return bool(environ.get('DISPLAY') or environ.get('WAYLAND_DISPLAY'))
-
-
 def node_commands(args, exe_dir):
-    """``[(name, argv)]`` for every process of the demo; sharded simulators share setpoints."""
-    params = ['--params-file', args.params]
-    sims = []
-    count = args.particle_count
-    for i in range(args.shards):
-        argv = [os.path.join(exe_dir, 'simulator'), '--ros-args', *params]
-        if count is not None:
-            argv += ['-p', f'particle_count:={shards.share(count, args.shards)}']
-        if args.shards > 1:
-            argv += shards.ros_args(i)
-        sims.append((f'simulator{i}' if args.shards > 1 else 'simulator', argv))
-    anim = [os.path.join(exe_dir, 'curve_animator'), '--ros-args', *params]
-    if args.curve_file:
-        anim += ['-p', f'curve_file:={os.path.abspath(args.curve_file)}']
-    viewer = [os.path.join(exe_dir, 'viewer'), '--ros-args', *params,
-              '-p', f'headless:={str(args.headless).lower()}',
-              '-p', f'output_dir:={os.path.abspath(args.frames)}']
+    """``[(label, argv)]`` for every process of the demo, from the launch file's plan."""
+    options = launch_plan.Options(
+        curve_file=args.curve_file or '', particle_count=args.particle_count,
+        headless=args.headless, use_viewer=args.viewer, shards=args.shards)
+    viewer = {'output_dir': os.path.abspath(args.frames)}
     if args.headless:
         # 5 frames a second make a smooth animation; the duration ends the viewer, then the demo
-        viewer += ['-p', f'duration:={float(args.duration)}', '-p', 'frame_interval:=0.2']
-    if args.shards > 1:
-        topics = ','.join(f"'{t}'" for t in shards.segment_topics(args.shards))
-        viewer += ['-p', f'segment_topics:=[{topics}]',
-                   '-p', f'simulator_node:={shards.simulator_node(0)}']
-    if not args.viewer:
-        return sims + [('curve_animator', anim)]
-    return sims + [('curve_animator', anim), ('viewer', viewer)]
+        viewer.update(duration=float(args.duration), frame_interval=0.2)
+    return [(node.label, launch_plan.argv(node, exe_dir, args.params))
+            for node in launch_plan.plan(options, {}, viewer)]
 
 
 class Supervisor:
@@ -199,17 +177,17 @@ def parse_args(argv, environ):
     ap.add_argument('--params', default=config_path('params.yaml'), help='ROS params file')
     ap.add_argument('--out', default='out', help='folder for frames, GIF and node logs')
     args = ap.parse_args(argv)
-    args.headless = (not has_display(environ)) if args.headless == 'auto' \
+    args.headless = (not launch_plan.has_display(environ)) if args.headless == 'auto' \
         else args.headless == 'true'
     args.frames = os.path.join(args.out, 'frames')
-    if args.shards < 1:
-        ap.error(f'--shards {args.shards}: must be >= 1')
-    if args.particle_count is not None and args.particle_count < args.shards:
-        ap.error(f'--particle-count {args.particle_count}: must be >= 1 per shard')
+    # the launch file's checks, so that both refuse the same values with the same words
+    bad = launch_plan.problems(launch_plan.Options(
+        curve_file=args.curve_file or '', particle_count=args.particle_count,
+        shards=args.shards), spell=lambda name, value: f"--{name.replace('_', '-')} {value}")
+    if bad:
+        ap.error('; '.join(bad))
     if args.duration < 0:
         ap.error(f'--duration {args.duration:g}: must be >= 0')
-    if args.curve_file and not os.path.isfile(args.curve_file):
-        ap.error(f'--curve-file {args.curve_file}: no such file')
     try:
         ros_args.check_params_file(args.params, flag='--params')
         ros_args.check_environment(environ)
@@ -221,6 +199,9 @@ def parse_args(argv, environ):
 def main(argv=None):
     env = dict(os.environ)
     args = parse_args(sys.argv[1:] if argv is None else argv, env)
+    if args.headless and args.viewer and deps.missing('PIL'):  # the GIF, after the run
+        print(f'demo: error: {deps.missing_line("PIL")}', file=sys.stderr)
+        return 2
     # Each node applies the package profile that fits its role, unless the user set one; the
     # probe only takes part in discovery.
     apply_fastdds_profile(role='udp')

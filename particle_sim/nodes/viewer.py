@@ -15,6 +15,7 @@ written); a change at run time must stay inside ``output_roots`` and be writable
 viewer that wrote no PNG because writing failed exits with status 1.
 """
 
+import os
 import sys
 import threading
 
@@ -22,8 +23,9 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from visualization_msgs.msg import MarkerArray
 
-from particle_sim.ros import params
+from particle_sim.ros import deps, params
 from particle_sim.ros.diagnostics import Diagnostics
+from particle_sim.ros.launch_plan import has_display
 from particle_sim.ros.node_main import StartupError, run
 from particle_sim.ros.viewer_params import SETTINGS, SPECS
 from particle_sim.transport import qos
@@ -41,6 +43,12 @@ class ViewerNode(Node):
     def __init__(self):
         super().__init__('viewer')
         self.values = params.declare(self, SPECS)
+        # Every package a frame needs, now: PIL writes the PNGs (headless) and screenshots;
+        # a window needs glfw and the panel imgui (without a display the context says to use
+        # headless:=true instead).
+        deps.require('PIL')
+        if not self.values['headless'] and has_display(os.environ):
+            deps.require('glfw', 'imgui_bundle')
         self.settings = Settings(**{k: self.values[k] for k in SETTINGS})
         self.roots = Roots(self.values['output_roots'], 'output_roots')
         params.install(self, SPECS, self.values, self._cross_check, self._validate,

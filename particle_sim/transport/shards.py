@@ -1,9 +1,10 @@
 """How the simulator is sharded: one namespace, seed and share of the particles per shard.
 
-The one description of the layout: the ``demo`` launcher, ``launch/particles_launch.py`` and
-the shard benchmark all take it from here. Particles never interact, so shard i runs in
-``/shard<i>`` with its own seed; the setpoints and the scene stay global by remapping, and the
-viewer draws the union of the shards' segment topics (its panel sets shard 0's parameters).
+The one description of the layout: ``particle_sim/ros/launch_plan.py`` builds the shards'
+node plans from it for the launch file, the ``demo`` and the shard benchmark. Particles never
+interact, so shard i runs in ``/shard<i>`` with its own seed; the setpoints and the scene stay
+global by remapping, and the viewer draws the union of the shards' segment topics (its panel
+sets shard 0's parameters).
 """
 
 from typing import List, Tuple
@@ -21,9 +22,11 @@ def seed(i: int) -> int:
     return SEED_BASE + i
 
 
-def share(total: int, shards: int) -> int:
-    """Particles per shard for a total of ``total`` (at least 1)."""
-    return max(1, int(total) // shards)
+def shares(total: int, shards: int) -> List[int]:
+    """Particles of each shard for ``total`` in all: they add up to it (the first
+    ``total % shards`` shards take one more), each at least 1."""
+    base, extra = divmod(int(total), shards)
+    return [max(1, base + (i < extra)) for i in range(shards)]
 
 
 def segment_topics(shards: int) -> List[str]:
@@ -38,11 +41,3 @@ def simulator_node(i: int) -> str:
 def remaps() -> List[Tuple[str, str]]:
     """(from, to) pairs that keep a shard on the global setpoints and scene."""
     return [(t, '/' + t) for t in SHARED_TOPICS]
-
-
-def ros_args(i: int) -> List[str]:
-    """``--ros-args`` items that make a simulator process shard i: namespace, seed, remaps."""
-    args = ['-r', f'__ns:=/{namespace(i)}', '-p', f'seed:={seed(i)}']
-    for src, dst in remaps():
-        args += ['-r', f'{src}:={dst}']
-    return args

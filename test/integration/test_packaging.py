@@ -35,6 +35,9 @@ def colcon_install(tmp_path_factory):
     shutil.copytree(REPO, src, ignore=shutil.ignore_patterns(
         '.venv', '.git', 'build', 'install', 'log', 'out', '*.egg-info', '__pycache__',
         '.pytest_cache', '.hypothesis', '.ruff_cache', '.mypy_cache'))
+    # what running the launch file from the source tree leaves behind; colcon must not copy it
+    (src / 'launch' / '__pycache__').mkdir()
+    (src / 'launch' / '__pycache__' / 'particles_launch.cpython-311.pyc').write_bytes(b'')
     r = subprocess.run([COLCON, 'build', '--base-paths', 'src'], cwd=base,
                        capture_output=True, text=True, timeout=300)
     assert r.returncode == 0, r.stdout + r.stderr
@@ -52,8 +55,10 @@ def test_colcon_lays_out_executables_index_and_share(colcon_install):
         src = os.path.join(REPO, 'config', rel)
         if os.path.isfile(src):
             assert (prefix / 'share/particle_sim/config' / rel).is_file(), rel
-    for rel in os.listdir(os.path.join(REPO, 'launch')):
-        assert (prefix / 'share/particle_sim/launch' / rel).is_file(), rel
+    launch_files = sorted(f for f in os.listdir(os.path.join(REPO, 'launch'))
+                          if f.endswith('.py'))
+    assert launch_files == ['particles_launch.py']
+    assert sorted(os.listdir(prefix / 'share/particle_sim/launch')) == launch_files
 
 
 def test_ros2_run_resolution_finds_the_installed_node(colcon_install):

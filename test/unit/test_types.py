@@ -16,10 +16,10 @@ TYPED = [
     'particle_sim/ros/diagnostics.py', 'particle_sim/ros/processes.py',
     'particle_sim/transport/qos.py', 'particle_sim/transport/shards.py',
     'particle_sim/transport/tuning.py', 'particle_sim/transport/topics.py',
-    'particle_sim/bag/types.py',
+    'particle_sim/bag/types.py', 'particle_sim/transport/distro.py',
     'particle_sim/transport/shm_cleanup.py', 'particle_sim/ros/names.py',
     'particle_sim/ros/cli_help.py', 'particle_sim/ros/ros_args.py',
-    'particle_sim/ros/name_clash.py',
+    'particle_sim/ros/name_clash.py', 'particle_sim/ros/launch_plan.py',
 ]
 
 
