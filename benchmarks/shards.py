@@ -95,7 +95,10 @@ def measure(shards, particles, seconds, warmup, env, backend, subscribe):
         while time.monotonic() < end:
             ex.spin_once(timeout_sec=0.05)
         t_start[0] = time.monotonic()
-        while time.monotonic() - t_start[0] < seconds:
+        # at least one 1 Hz diagnostics sample per shard, even when a loaded machine delays it
+        # past a short window (--smoke measures 1 s)
+        while time.monotonic() - t_start[0] < seconds or (
+                not all(rates.values()) and time.monotonic() - t_start[0] < seconds + 10):
             ex.spin_once(timeout_sec=0.05)
         elapsed = time.monotonic() - t_start[0]
     finally:
