@@ -151,8 +151,8 @@ def test_step_is_one_euler_step_burst_takes_the_oldest_and_bad_requests_are_refu
     dt, mass, n = 0.02, 2.0, 300
     sim = FrameSim(ros, f'particle_count:={n}', 'step_rate:=20.0', 'backend:=numpy',
                    f'dt:={dt}', 'mass_spread:=0.0', f'mass_mean:={mass}', 'capture_radius:=0.0',
-                   'far_distance:=1000000.0', 'lifetime_min:=1000000',
-                   'lifetime_max:=1000000', params_file=False)
+                   'far_distance:=1000000.0', 'lifetime_range:=[1000000, 1000000]',
+                   params_file=False)
     ref = SimParams(dt=dt, k1=6.0, k2=0.25, wind=(0.4, 0.0, 0.0), attractor=(1.5, 0.0, 2.5),
                     mass_mean=mass, mass_spread=0.0)
     srv = Services(ros, 'simulator', ('step', 'burst'))

@@ -137,3 +137,22 @@ def test_the_check_catches_an_undeclared_import_and_a_missing_key(tmp_path):
         'nav_msgs (w.py:4) is a ROS package missing from package.xml',
         'scipy (x.py:1) is in no table: add it to particle_sim/ros/deps.py PACKAGES with its '
         'rosdep key']
+
+
+def ros_wheels(name):
+    """{package: version} of the ROS wheels a requirements file pins (ros-<distro>-<pkg>)."""
+    out = {}
+    for line in open(os.path.join(REPO, name)):
+        m = re.match(r'ros-(?:jazzy|kilted)-([a-z0-9-]+)(?:\[[^\]]*\])?==(\S+)', line.strip())
+        if m:
+            out[m.group(1)] = m.group(2)
+    return out
+
+
+def test_both_distros_pin_the_same_ros_packages_and_every_imported_one():
+    jazzy, kilted = ros_wheels('requirements-jazzy.txt'), ros_wheels('requirements-kilted.txt')
+    assert set(jazzy) == set(kilted)
+    # each ROS package the nodes import comes from a pinned wheel, or with rclpy itself
+    with_rclpy = {'rclpy', 'rcl_interfaces', 'builtin_interfaces', 'ament_index_python'}
+    imported = {m for m in imports(*INSTALLED) if is_ros(m)} - {'launch', 'launch_ros'}
+    assert {m for m in imported - with_rclpy if m.replace('_', '-') not in jazzy} == set()
