@@ -23,7 +23,7 @@ class Rig:
     def __init__(self, **overrides):
         values = {s.name: s.default for s in SPECS}
         values.update(particle_count=300, step_rate=50.0, backend='numpy', seed=3,
-                      emitter_position=EMITTER, lifetime_min=10**6, lifetime_max=10**6)
+                      emitter_position=EMITTER, lifetime_range=[10**6, 10**6])
         values.update(overrides)
         self.values = values
         self.inputs = Inputs(values)
