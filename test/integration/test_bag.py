@@ -487,9 +487,13 @@ def test_recorder_records_only_the_expected_types(ros, tmp_path):
                     '-p', f"topics:=[{','.join(TYPE_TOPICS)}]")
 
     def recorded_enough():
+        # ~240 messages/s arrive once every publisher is matched (the simulator sends segments
+        # only after it hears of the recorder); the foreign publishers are counted once their
+        # node names are known (up to 2 s): wait for both rather than a fixed time
         st = _statuses(diags)
-        return st and int(dict((kv.key, kv.value) for kv in st[-1].values)
-                          .get('messages_written', 0)) > 40
+        kv = dict((kv.key, kv.value) for kv in st[-1].values) if st else {}
+        return int(kv.get('messages_written', 0)) > 300 and \
+            kv.get('wrong_type_publishers') == '4'
     ros.spin_until(recorded_enough, 40, 'the recorder writing real messages')
     ros.spin_for(1.5)  # one more diagnostics period
     status = _statuses(diags)[-1]
