@@ -10,7 +10,7 @@ from typing import Any, Optional, Sequence
 from particle_sim.ros.spec import Spec
 
 _ROS_TYPES = {bool: 'bool', int: 'integer', float: 'double', str: 'string',
-              'double[]': 'double[]', 'string[]': 'string[]'}
+              'double[]': 'double[]', 'integer[]': 'integer[]', 'string[]': 'string[]'}
 WIDTH = 99
 
 
@@ -33,7 +33,8 @@ def limits(spec: Spec) -> str:
         lo = spec.lo if spec.lo is not None else '-inf'
         left = '(' if spec.positive and (spec.lo is None or spec.lo <= 0) else '['
         hi = spec.hi if spec.hi is not None else 'inf'
-        fmt = (lambda x: f'{x:g}') if spec.kind not in (int,) else (lambda x: str(int(x)))
+        fmt = (lambda x: f'{x:g}') if spec.kind not in (int, 'integer[]') \
+            else (lambda x: str(int(x)))
         lo_text = fmt(lo) if not isinstance(lo, str) else lo
         hi_text = fmt(hi) if not isinstance(hi, str) else hi
         parts.append(f'{left}{lo_text}, {hi_text}]' + (f' {spec.units}' if spec.units else ''))
@@ -62,7 +63,7 @@ def format_help(prog: str, summary: str, specs: Sequence[Spec],
         bounds = limits(s)
         head += (f', {bounds}' if bounds else '') + (', read-only' if s.read_only else '') + ')'
         out.append(textwrap.fill(head, WIDTH, subsequent_indent=' ' * 6))
-        text = s.description + (f' {s.limits_reason}' if s.limits_reason else '')
+        text = ' '.join(t for t in (s.description, s.constraints, s.limits_reason) if t)
         out.append(textwrap.fill(text, WIDTH, initial_indent=' ' * 6,
                                  subsequent_indent=' ' * 6))
     return '\n'.join(out) + '\n'

@@ -37,7 +37,7 @@ def viewer(ros, out, *extra):
 def small_sim(ros):
     return ros.start('simulator', '--ros-args', '-p', 'particle_count:=800',
                      '-p', 'step_rate:=30.0', '-p', 'backend:=numpy',
-                     '-p', 'lifetime_min:=15', '-p', 'lifetime_max:=45')
+                     '-p', 'lifetime_range:=[15, 45]')
 
 
 def sphere_list(n, seed=0):
