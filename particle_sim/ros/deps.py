@@ -11,7 +11,7 @@ at start-up with one line naming the package and how to install it, never a trac
 import importlib.util
 from typing import Dict, Optional, Tuple
 
-from particle_sim.ros.node_main import StartupError
+from particle_sim.ros.errors import StartupError
 
 # import name -> (pip distribution, rosdep key or None). Keys from ros/rosdistro
 # rosdep/python.yaml; glfw, imgui_bundle, lz4 and backports.zstd have none there.

@@ -18,12 +18,9 @@ import tempfile
 import threading
 
 from particle_sim.ros import cli_help, ros_args
+from particle_sim.ros.errors import StartupError
 from particle_sim.transport import shm_cleanup
 from particle_sim.transport.tuning import freeze_startup_objects, tune_process
-
-
-class StartupError(Exception):
-    """A configuration problem found while starting: printed as one line, exit status 2."""
 
 
 def _fail(prog, message):
