@@ -10,6 +10,7 @@ from typing import Optional
 import numpy as np
 from numpy.typing import ArrayLike
 
+from particle_sim.core.setpoints import outside_scene
 from particle_sim.core.sim_params import SimParams
 
 
@@ -33,9 +34,4 @@ def burst_problem(k: int, position: ArrayLike, velocity: ArrayLike, spread: floa
             return f'{name} must be finite, got {vec.tolist()}'
     if not (np.isfinite(spread) and spread >= 0):
         return f'burst_spread must be finite and >= 0, got {spread}'
-    dist = float(np.linalg.norm(pos - params.scene_center))
-    if dist > params.far_distance:
-        return (f'burst_position {pos.tolist()} is {dist:g} m from scene_center '
-                f'{params.scene_center.tolist()}, beyond the scene bound far_distance = '
-                f'{params.far_distance:g} m')
-    return None
+    return outside_scene('burst_position', pos, params)

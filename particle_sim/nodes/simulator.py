@@ -5,7 +5,11 @@ clock; the kernel writes ``particles/segments`` straight into a reused CDR frame
 thread publishes that frame while the next step runs (transport/frame_pipe.py). The executor
 thread only handles parameters, setpoints, the services and the 1 Hz ``/diagnostics`` timer.
 Parameter changes (post-set) and setpoints are stored as latest values (simulation/inputs.py)
-and applied at the start of the next step, so a setpoint storm cannot queue up work.
+and applied at the start of the next step, so a setpoint storm cannot queue up work; a change
+wakes the stepper, so a new rate counts at once. Setpoints are judged by the rule of
+simulation/intake.py (finite, within the scene bound, mass > 0) and every refusal is counted
+per topic in ``/diagnostics``. A ``particle_count`` that does not fit in memory
+(simulation/memory.py) is refused, at start-up and on set, with the bytes it would take.
 
 The services ``~/reset``, ``~/step`` and ``~/burst`` (``std_srvs/srv/Trigger``) hand a
 request to the stepper thread, which owns the physics state, and answer once it has been
@@ -15,7 +19,6 @@ their own.
 
 import os
 
-import numpy as np
 from geometry_msgs.msg import PointStamped, Vector3Stamped
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.node import Node
@@ -28,15 +31,14 @@ from particle_sim.ros import params
 from particle_sim.ros.diagnostics import Diagnostics
 from particle_sim.ros.node_main import StartupError, run
 from particle_sim.ros.simulator_params import REPLACED, SPECS, SPHERE, cross_check
+from particle_sim.simulation import memory
 from particle_sim.simulation.inputs import Inputs, to_sim_params
+from particle_sim.simulation.intake import Intake
 from particle_sim.simulation.stepper import Stepper
 from particle_sim.transport import qos, tuning
 from particle_sim.transport.frame_pipe import FramePipe
 from particle_sim.transport.raw_publish import RawPublisher
-from particle_sim.wire.markers import CodecError
-from particle_sim.wire.setpoints import finite, parse_float64, parse_point_stamped
 
-WARN_THROTTLE = 5.0  # [s]
 REQUEST_TIMEOUT = 5.0  # [s] a service waits this long for the stepper (normally < 1 step)
 
 
@@ -50,6 +52,9 @@ class SimulatorNode(Node):
         # Judge the start-up values with the same messages as a live set, before building.
         params.install(self, SPECS, self.values, cross_check, self._validate, self._apply)
         v = self.values
+        problem = memory.count_problem(v['particle_count'])
+        if problem:
+            raise StartupError(problem)
         try:
             # With the EventsExecutor a setpoint storm needs no nap (see Inputs).
             self.inputs = Inputs(v, nap_in_storms=executor_name() == 'single')
@@ -65,21 +70,18 @@ class SimulatorNode(Node):
             f'publishing particles/segments failed: {e!r}', throttle_duration_sec=1.0))
         self.scene_pub = self.create_publisher(MarkerArray, 'scene/markers', qos.LATCHED)
         self.diagnostics = Diagnostics(self)
-        self.create_subscription(PointStamped, 'setpoints/emitter',
-                                 lambda b: self._on_point('emitter', b), qos.SETPOINTS, raw=True)
-        self.create_subscription(PointStamped, 'setpoints/attractor',
-                                 lambda b: self._on_point('attractor', b), qos.SETPOINTS,
-                                 raw=True)
-        self.create_subscription(Float64, 'setpoints/mass', self._on_mass, qos.SETPOINTS,
-                                 raw=True)
-        # Vector3Stamped has PointStamped's wire layout: header, then three float64.
-        self.create_subscription(Vector3Stamped, 'setpoints/ejection',
-                                 lambda b: self._on_point('ejection', b), qos.SETPOINTS,
-                                 raw=True)
+        log = self.get_logger()
         self.stepper = Stepper(
             system, self.inputs, self._pipe, subscribers=self.seg_pub.get_subscription_count,
-            stamp=self._stamp, publish_scene=self.scene_pub.publish,
-            log_error=lambda text: self.get_logger().error(text, throttle_duration_sec=1.0))
+            stamp=self._stamp, publish_scene=self.scene_pub.publish, log_error=log.error,
+            log_info=log.info)
+        self.intake = Intake(self.inputs, log.warning, self.stepper.note_setpoint)
+        # Vector3Stamped has PointStamped's wire layout: header, then three float64.
+        for key, kind in (('emitter', PointStamped), ('attractor', PointStamped),
+                          ('mass', Float64), ('ejection', Vector3Stamped)):
+            self.create_subscription(kind, f'setpoints/{key}',
+                                     lambda b, k=key: self.intake.take(k, b), qos.SETPOINTS,
+                                     raw=True)
         self.create_timer(1.0, self._publish_diagnostics)
         services = MutuallyExclusiveCallbackGroup()
         for name, callback in (('reset', self._on_reset), ('step', self._on_step),
@@ -93,11 +95,16 @@ class SimulatorNode(Node):
     # --- parameters (executor thread) --------------------------------------------------------
 
     def _validate(self, candidate, changed):
-        """On set: build the physics parameters, so a bad mix is refused; nothing changes.
+        """On set: build the physics parameters, so a bad mix is refused, and check that a new
+        particle count fits in memory; nothing changes.
 
         The result is kept for the post-set callback of the same batch, which would build
         the same SimParams again (33 us, a tenth of a set's Python time in a storm).
         """
+        if 'particle_count' in changed:
+            problem = memory.count_problem(changed['particle_count'], self.stepper.system.count)
+            if problem:
+                return problem
         try:
             self._validated = (dict(changed), to_sim_params(candidate))
         except ValueError as e:
@@ -105,43 +112,11 @@ class SimulatorNode(Node):
         return None
 
     def _apply(self, values, changed):
-        """Post set: the stepper takes the new values at its next step."""
+        """Post set: the stepper takes the new values at its next step, woken now."""
         done, self._validated = self._validated, None
         base = done[1] if done is not None and done[0] == changed else None
         self.inputs.set_parameters(values, changed, base)
-
-    # --- setpoints (executor thread) ---------------------------------------------------------
-
-    def _on_point(self, key, buf):
-        self.stepper.note_setpoint()
-        try:
-            frame_id, xyz = parse_point_stamped(buf)
-        except CodecError as e:
-            self.get_logger().warning(f'setpoints/{key}: {e}', throttle_duration_sec=WARN_THROTTLE)
-            return
-        if not finite(xyz):
-            self.get_logger().warning(f'setpoints/{key}: ignoring non-finite point {xyz}',
-                                      throttle_duration_sec=WARN_THROTTLE)
-            return
-        ours = self.inputs.live['frame_id']
-        if frame_id and frame_id != ours:
-            self.get_logger().warning(
-                f"setpoints/{key}: frame '{frame_id}' taken as '{ours}' "
-                '(no TF lookup)', throttle_duration_sec=WARN_THROTTLE)
-        self.inputs.set_setpoint(key, np.array(xyz))
-
-    def _on_mass(self, buf):
-        self.stepper.note_setpoint()
-        try:
-            mass = parse_float64(buf)
-        except CodecError as e:
-            self.get_logger().warning(f'setpoints/mass: {e}', throttle_duration_sec=WARN_THROTTLE)
-            return
-        if not (np.isfinite(mass) and mass > 0):
-            self.get_logger().warning(f'setpoints/mass: ignoring {mass} (need finite and > 0)',
-                                      throttle_duration_sec=WARN_THROTTLE)
-            return
-        self.inputs.set_setpoint('mass', mass)
+        self.stepper.wake()
 
     # --- services (executor thread; the stepper carries them out) ----------------------------
 
@@ -173,8 +148,9 @@ class SimulatorNode(Node):
         return int(t[0]), int(t[1])
 
     def _publish_diagnostics(self):
+        level, message, values = self.stepper.report()
         self.diagnostics.publish(f'{self.get_fully_qualified_name()}: physics', 'particle_sim',
-                                 *self.stepper.report())
+                                 level, message, values + self.intake.report())
 
     def stop(self):
         """Stop the stepper and then the sender thread (idempotent). Also for a node whose

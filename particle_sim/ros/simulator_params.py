@@ -14,11 +14,18 @@ of spheres in one set, ``[]`` for none), and the lifetime range is ``lifetime_ra
 from typing import Any, Mapping, Optional, Sequence, Tuple
 
 from particle_sim.core.colors import COLOR_MODES
-from particle_sim.core.limits import BACKENDS, COLLISION_DETECTIONS, COLLISION_MODES
+from particle_sim.core.limits import (
+    BACKENDS,
+    COLLISION_DETECTIONS,
+    COLLISION_MODES,
+    MAX_DISTANCE,
+    MAX_MASS,
+)
 from particle_sim.core.sim_params import SPHERE
 from particle_sim.ros.spec import Spec
 
 MAX_PARTICLES = 10_000_000
+MIN_STEP_RATE, MAX_STEP_RATE = 0.1, 10_000.0  # [Hz]
 
 
 def check_obstacles(values: Sequence[float]) -> Optional[str]:
@@ -54,7 +61,7 @@ SPECS: Tuple[Spec, ...] = (
          'pool without a restart.', lo=1, hi=MAX_PARTICLES),
     Spec('seed', int, 1, 'Random seed of the particle system.', lo=0, hi=2**31 - 1,
          read_only=True),
-    Spec('mass_mean', float, 1.0, 'Mean mass of new particles.', lo=0.0, hi=1e6,
+    Spec('mass_mean', float, 1.0, 'Mean mass of new particles.', lo=0.0, hi=MAX_MASS,
          positive=True, units='kg'),
     Spec('mass_spread', float, 0.3, 'New masses are uniform in mean +- spread.', lo=0.0,
          hi=1e6, units='kg'),
@@ -75,7 +82,7 @@ SPECS: Tuple[Spec, ...] = (
     Spec('capture_radius', float, 0.12, 'Respawn a particle this close to the attractor.',
          lo=0.0, hi=1e4, units='m'),
     Spec('far_distance', float, 25.0, 'Respawn a particle this far from scene_center.',
-         lo=0.0, hi=1e9, positive=True, units='m'),
+         lo=0.0, hi=MAX_DISTANCE, positive=True, units='m'),
     Spec('obstacles', 'double[]', [], 'Spherical obstacles, a flat list of x, y, z, radius '
          'per sphere; [] for none.', units='m', rule=check_obstacles,
          constraints='4 finite values per sphere (x, y, z, radius), each radius > 0; '
@@ -85,8 +92,9 @@ SPECS: Tuple[Spec, ...] = (
          'along the segment.', choices=COLLISION_DETECTIONS),
     Spec('backend', str, 'auto', 'Physics backend (auto picks numba when installed).',
          choices=BACKENDS, read_only=True),
-    Spec('step_rate', float, 60.0, 'Steps per second of wall-clock (steady) time.', lo=0.0,
-         hi=10000.0, positive=True, units='Hz'),
+    Spec('step_rate', float, 60.0, 'Steps per second of wall-clock (steady) time; below '
+         '0.1 Hz use paused and ~/step instead, 10 kHz is flat out.', lo=MIN_STEP_RATE,
+         hi=MAX_STEP_RATE, units='Hz'),
     Spec('color_mode', str, 'age', 'What the segment colour shows.', choices=COLOR_MODES),
     Spec('line_width', float, 0.02, 'Width of the drawn segments (scale.x).', lo=0.0, hi=10.0,
          positive=True, units='m'),

@@ -6,7 +6,7 @@ second and turns it into a :class:`Report` (level, message, key/value pairs).
 
 import time
 from dataclasses import dataclass, field
-from typing import Any, List, NamedTuple, Tuple
+from typing import Any, Dict, List, NamedTuple, Optional, Tuple
 
 
 @dataclass
@@ -26,7 +26,8 @@ class Window:
 
 
 class Report(NamedTuple):
-    """A status: ``level`` is ``ok`` or ``warn``; ``values`` are (key, value) pairs."""
+    """A status: ``level`` is ``ok``, ``warn`` or ``error``; ``values`` are (key, value)
+    pairs."""
 
     level: str
     message: str
@@ -35,19 +36,29 @@ class Report(NamedTuple):
 
 def report(w: Window, now: float, *, target: float, send_ms: float, count: int,
            subscribers: int, backend: str, dropped_total: int, steps_total: int,
-           step: int = 0) -> Report:
+           step: int = 0, failures: int = 0, failures_total: int = 0,
+           failing: Optional[Dict[str, int]] = None,
+           requested: Optional[int] = None) -> Report:
     """The status of window ``w`` ending at ``now`` [s]; ``target`` the step rate [Hz],
     ``send_ms`` the sender thread's mean publish time; ``steps_total`` every step the node
-    made, ``step`` the simulation's step since its start or last reset."""
+    made, ``step`` the simulation's step since its start or last reset; ``failures`` in this
+    window and since start, ``failing`` the kinds failing now (kind -> failures in a row);
+    ``requested`` the particle_count parameter (``count`` is what the pool holds)."""
     elapsed = max(now - w.t0, 1e-9)
     n = max(w.steps, 1)
     rate = w.steps / elapsed
     level, message = 'ok', f'stepping at {rate:.1f} Hz'
-    if w.dropped or rate < 0.9 * target:
+    # Below 2 steps per window the achieved rate says nothing: judge only drops then.
+    if w.dropped or (target * elapsed >= 2 and rate < 0.9 * target):
         level = 'warn'
         message += f' (target {target:g} Hz, {w.dropped} steps dropped)'
+    failing = failing or {}
+    if failing:
+        level = 'error'
+        message += '; failing: ' + ', '.join(f'{k} ({n} in a row)' for k, n in failing.items())
     return Report(level, message, [
         ('particle_count', count),
+        ('particle_count_requested', count if requested is None else requested),
         ('segment_subscribers', subscribers),
         ('step_rate_target_hz', f'{target:g}'),
         ('step_rate_hz', f'{rate:.2f}'),
@@ -63,4 +74,6 @@ def report(w: Window, now: float, *, target: float, send_ms: float, count: int,
         ('dropped_steps_total', dropped_total),
         ('steps_total', steps_total),
         ('step', step),
+        ('failures', failures),
+        ('failures_total', failures_total),
     ])

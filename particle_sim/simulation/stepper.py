@@ -7,7 +7,15 @@ imports: the node injects what touches ROS (subscriber count, clock stamp, scene
 
 Requests from the node's services (:mod:`~particle_sim.simulation.requests`: reset, one step
 while paused, burst) wake the thread and are carried out between two steps, each with a frame
-of its own; the fixed-rate schedule of the steps is not moved by them.
+of its own; the fixed-rate schedule of the steps is not moved by them. A parameter change
+wakes it too (:meth:`Stepper.wake`), and the next step is never further away than one period
+of the current ``step_rate``, so a rate set back from 0.1 Hz to 60 Hz steps again within
+1/60 s. Below 2 Hz the last frame is also republished twice a second between steps (as while
+paused), so a viewer does not call a slow simulation "no data".
+
+A failure on the hot path (a step, a resize, the scene) is logged once, counted in the
+diagnostics, and the next step tries again (:class:`~particle_sim.wire.reports.Failures`);
+a resize that fails keeps the particles there are.
 """
 
 import threading
@@ -21,6 +29,7 @@ from particle_sim.simulation.inputs import Inputs
 from particle_sim.simulation.pacing import schedule
 from particle_sim.simulation.requests import Request, Requests
 from particle_sim.wire.markers import encode_marker_array
+from particle_sim.wire.reports import Failures
 from particle_sim.wire.scene_markers import scene_markers
 
 SPEED_SCALE = 8.0  # [m/s] speed shown at the top of the colour ramp
@@ -37,16 +46,19 @@ class Stepper:
 
     ``pipe`` is a :class:`~particle_sim.transport.frame_pipe.FramePipe`; ``subscribers()`` the
     number of segment subscribers (none: no frame is filled); ``stamp()`` the clock's (sec,
-    nanosec); ``publish_scene(bytes)`` sends ``scene/markers``; ``log_error(text)`` reports.
+    nanosec); ``publish_scene(bytes)`` sends ``scene/markers``; ``log_error(text)`` and
+    ``log_info(text)`` report (failures once, and their recovery).
     """
 
     def __init__(self, system: ParticleSystem, inputs: Inputs, pipe: Any,
                  subscribers: Callable[[], int], stamp: Callable[[], Tuple[int, int]],
                  publish_scene: Callable[[bytes], None],
-                 log_error: Callable[[str], None]) -> None:
+                 log_error: Callable[[str], None],
+                 log_info: Optional[Callable[[str], None]] = None) -> None:
         self.system, self.inputs, self._pipe = system, inputs, pipe
         self._subscribers, self._stamp = subscribers, stamp
         self._publish_scene, self._log_error = publish_scene, log_error
+        self.failures = Failures(log_error, log_info or log_error)
         self.window = stats.Window()
         self.dropped_total = 0
         self.steps_total = 0
@@ -57,6 +69,10 @@ class Stepper:
 
     def start(self) -> None:
         self._thread.start()
+
+    def wake(self) -> None:
+        """A parameter changed: look at the schedule again now (a new rate, paused...)."""
+        self.requests.wake.set()
 
     def note_setpoint(self) -> None:
         """Count one received setpoint message (good or not) in this window."""
@@ -71,7 +87,9 @@ class Stepper:
             w, now, target=self.inputs.live['step_rate'], send_ms=send_ms,
             count=self.system.count, subscribers=self._subscribers(),
             backend=self.system.backend, dropped_total=self.dropped_total,
-            steps_total=self.steps_total, step=self.system.steps)
+            steps_total=self.steps_total, step=self.system.steps,
+            failures=self.failures.take_window(), failures_total=self.failures.total,
+            failing=self.failures.failing(), requested=self.inputs.live['particle_count'])
 
     def _sync(self) -> bool:
         """Apply the latest parameters and setpoints; returns whether the scene changed."""
@@ -81,16 +99,23 @@ class Stepper:
         self.system.params, scene = taken
         n = self.inputs.live['particle_count']
         if n != self.system.count:
-            self.system.resize(n)
+            kind = 'resizing the particle pool'
+            try:
+                self.system.resize(n)
+            except MemoryError as e:  # keep the particles there are; try again on a new count
+                self.failures.failed(kind, f'{n} particles: {e!r}; stepping on with '
+                                     f'{self.system.count}')
+            else:
+                self.failures.ok(kind)
         return scene
 
-    def step_once(self, request: Optional[Request] = None) -> None:
-        """One tick: a scheduled step (or, while paused, a republish of the frozen frame when
-        due), or the ``request`` (reset, step, burst) with the frame that shows it."""
+    def step_once(self, request: Optional[Request] = None, hold: bool = False) -> None:
+        """One tick: a scheduled step (or, while paused or ``hold``, a republish of the frozen
+        frame when due), or the ``request`` (reset, step, burst) with the frame that shows it."""
         t0 = time.perf_counter()
         scene = self._sync()
         ps, v = self.system, self.inputs.live
-        paused = v['paused']
+        paused = v['paused'] or hold
         if request is None:
             stepping = not paused
             if paused and not scene and t0 - self._last_publish < PAUSED_REPUBLISH:
@@ -132,9 +157,14 @@ class Stepper:
         t2 = time.perf_counter()
         p = ps.params
         if scene:
-            self._publish_scene(encode_marker_array(scene_markers(
-                p.emitter, p.attractor, p.obstacle_centers, p.obstacle_radii, p.wind,
-                p.capture_radius, v['frame_id'], stamp, p.scene_center)))
+            try:
+                self._publish_scene(encode_marker_array(scene_markers(
+                    p.emitter, p.attractor, p.obstacle_centers, p.obstacle_radii, p.wind,
+                    p.capture_radius, v['frame_id'], stamp, p.scene_center)))
+            except Exception as e:  # noqa: BLE001 - the step is made; the next change retries
+                self.failures.failed('publishing scene/markers', repr(e))
+            else:
+                self.failures.ok('publishing scene/markers')
         t3 = time.perf_counter()
         self._last_publish = t0
         if request is not None:
@@ -182,7 +212,7 @@ class Stepper:
             try:
                 self.step_once(request)
             except Exception as e:  # noqa: BLE001 - answered already; report and carry on
-                self._log_error(f'{request.kind} failed: {e!r}')
+                self.failures.failed(f'~/{request.kind}', repr(e))
 
     def _run(self) -> None:
         """Fixed-rate loop on the steady clock, with bounded catch-up (see pacing.py)."""
@@ -192,20 +222,35 @@ class Stepper:
             self._serve()  # requests first: their callers are waiting
             period = 1.0 / self.inputs.live['step_rate']
             now = time.monotonic()
+            next_t = min(next_t, now + period)  # a faster new rate never waits out the old one
             if now < next_t:
-                wake.wait(min(next_t - now, 0.1))  # a request (or stop) wakes it at once
+                wait = next_t - now
+                if period > PAUSED_REPUBLISH:  # slow: the frozen frame again, as while paused
+                    due = self._last_publish + PAUSED_REPUBLISH - time.perf_counter()
+                    if due <= 0:
+                        self._tick(hold=True)
+                        continue
+                    wait = min(wait, due)
+                wake.wait(wait)  # a request, a parameter set or stop wakes it at once
                 wake.clear()  # before the next _serve, so no request is missed
                 continue
             skip, next_t = schedule(now, next_t, period)
             if skip:
                 self.window.dropped += skip
                 self.dropped_total += skip
-            try:
-                self.step_once()
-            except Exception as e:  # noqa: BLE001 - keep stepping; report and carry on
-                self._log_error(f'step failed: {e!r}')
+            self._tick()
             if self.steps_total == 1:  # the first step may include JIT loading: not a drop
                 next_t = time.monotonic() + period
+
+    def _tick(self, hold: bool = False) -> None:
+        """One scheduled step (or held republish); a failure is reported once and the next
+        tick tries again."""
+        try:
+            self.step_once(hold=hold)
+        except Exception as e:  # noqa: BLE001 - keep stepping; report and carry on
+            self.failures.failed('step', repr(e))
+        else:
+            self.failures.ok('step')
 
     def stop(self) -> None:
         """Stop the thread (idempotent); the pipe is its owner's to stop. Queued requests

@@ -3,9 +3,8 @@
 ``geometry_msgs/PointStamped`` and ``std_msgs/Float64``, little-endian CDR. No ROS imports.
 """
 
-import math
 import struct
-from typing import Iterable, Tuple
+from typing import Tuple
 
 from particle_sim.wire.markers import CDR_LE_HEADER, Buffer, CodecError
 
@@ -40,7 +39,3 @@ def parse_float64(buf: Buffer) -> float:
     _check_header(buf, _HDR + 8)
     return _F64.unpack_from(buf, _HDR)[0]
 
-
-def finite(values: Iterable[float]) -> bool:
-    """True when every value is a finite number."""
-    return all(math.isfinite(x) for x in values)

@@ -240,14 +240,16 @@ def test_setpoints_move_the_emitter_and_bad_ones_are_ignored(ros):
     ros.spin_until(lambda: respawned_at(target), 10, 'respawns at the emitter setpoint')
     assert np.all(respawn_points(sim.next_frames(1)[0]) == target)
 
-    # Non-finite points and non-positive masses are ignored (with a warning).
+    # Non-finite points and non-positive masses are refused (with a warning).
     sending['point'] = [math.nan, 0.0, 0.0]
     mass_pub.publish(Float64(data=-1.0))
     for frame in sim.next_frames(6):
         publish()
         assert np.all(respawn_points(frame) == target)
-    ros.spin_until(lambda: 'ignoring non-finite' in sim.log(), 10, 'the non-finite warning')
-    ros.spin_until(lambda: 'setpoints/mass: ignoring' in sim.log(), 10, 'the mass warning')
+    ros.spin_until(lambda: 'setpoints/emitter: refused: emitter (nan, 0, 0) is not finite'
+                   in sim.log(), 10, 'the non-finite warning')
+    ros.spin_until(lambda: 'setpoints/mass: refused: mass -1 kg is not in (0, 1e+06]'
+                   in sim.log(), 10, 'the mass warning')
 
     # Setting the parameter afterwards takes over from the setpoint.
     sending['point'] = None

@@ -1,0 +1,173 @@
+"""The simulator against values that cannot work and hostile setpoints (issue 14), as a process
+driven through its parameter services:
+
+- ``step_rate``: 1e-300 and 0.02 are refused with the range; at the slowest rate (0.1 Hz) the
+  frozen frame still goes out twice a second, and set back to 60 Hz it steps again at once;
+- ``particle_count`` is judged against the memory it needs: under a lowered address-space limit
+  (``RLIMIT_AS`` in the child) 10M particles are refused with the bytes they would take, at
+  start-up (one line, status 2) and on set, while counts that fit are taken and published;
+- setpoints: inf, 1e308, points beyond the scene bound, masses <= 0, NaN or too big, an
+  ejection faster than the speed clip, truncated and garbage bytes are each refused, counted
+  per topic in ``/diagnostics`` and warned about with the count; a 1 MB ``frame_id`` is logged
+  cut short.
+"""
+
+import resource
+import struct
+import subprocess
+import time
+
+import numpy as np
+from geometry_msgs.msg import PointStamped, Vector3Stamped
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from std_msgs.msg import Float64
+from visualization_msgs.msg import MarkerArray
+
+from conftest import BIN
+from fixtures.node_client import NodeClient
+from particle_sim.simulation import memory
+from particle_sim.wire.markers import decode_marker_array
+
+RELIABLE = QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE)
+AS_LIMIT = int(2.5 * 2**30)  # [bytes] the simulator's VmSize is about 1.1 GB at start
+
+
+def limit_address_space():
+    resource.setrlimit(resource.RLIMIT_AS, (AS_LIMIT, AS_LIMIT))
+
+
+class Frames:
+    """The segments frames the harness receives, with their arrival times."""
+
+    def __init__(self, ros):
+        self.ros, self.bufs, self.times = ros, [], []
+        ros.node.create_subscription(MarkerArray, 'particles/segments', self._on, RELIABLE,
+                                     raw=True)
+
+    def _on(self, buf):
+        self.bufs.append(buf)
+        self.times.append(time.monotonic())
+
+    def wait(self, k=1, timeout=20.0):
+        n = len(self.bufs) + k
+        self.ros.spin_until(lambda: len(self.bufs) >= n, timeout, f'{k} segment frames')
+        return [decode_marker_array(b)[0].points.reshape(-1, 2, 3) for b in self.bufs[n - k:n]]
+
+
+def sim(ros, *params, **popen):
+    args = ['--ros-args', '-p', 'backend:=numpy']
+    for p in params:
+        args += ['-p', p]
+    return ros.start('simulator', *args, **popen)
+
+
+def test_step_rate_refuses_what_cannot_work_and_recovers_from_the_slowest(ros):
+    proc = sim(ros, 'particle_count:=200', 'step_rate:=60.0')
+    client = NodeClient(ros, 'simulator', proc)
+    frames = Frames(ros)
+    frames.wait(3, timeout=30)
+    for bad in (1e-300, 0.02, 0.0, 2e4):
+        res = client.set('step_rate', bad)
+        assert not res.successful and 'step_rate' in res.reason and '0.1' in res.reason, \
+            (bad, res.reason)
+    client.set_ok('step_rate', 0.1)
+    ros.spin_for(0.5)
+    n, t0 = len(frames.bufs), time.monotonic()
+    ros.spin_for(2.5)
+    assert len(frames.bufs) - n >= 4, 'under 2 Hz the frozen frame goes out twice a second'
+    (held,) = frames.wait(1)
+    client.set_ok('step_rate', 60.0)
+    t0 = time.monotonic()
+    stepped = []
+    while not stepped:
+        (f,) = frames.wait(1, timeout=5)
+        if not np.array_equal(f, held):
+            stepped.append(time.monotonic() - t0)
+    assert stepped[0] < 1.0, stepped  # 1/60 s, plus DDS and a loaded machine
+    frames.wait(30, timeout=5)
+
+
+def test_particle_count_is_checked_against_the_memory_it_needs(ros):
+    need = memory.bytes_needed(10_000_000)
+    res = subprocess.run([f'{BIN}/simulator', '--ros-args', '-p', 'backend:=numpy',
+                          '-p', 'particle_count:=10000000'], env=ros.env(), capture_output=True,
+                         text=True, timeout=60, preexec_fn=limit_address_space)
+    err = res.stderr.strip().splitlines()
+    assert res.returncode == 2, res.stdout + res.stderr
+    assert len(err) == 1 and f'particle_count 10000000 needs {need} bytes' in err[0], err
+    assert 'address-space limit' in err[0] and 'Traceback' not in res.stderr
+
+    proc = sim(ros, 'particle_count:=2000', preexec_fn=limit_address_space)
+    client = NodeClient(ros, 'simulator', proc)
+    frames = Frames(ros)
+    frames.wait(2, timeout=30)
+    res = client.set('particle_count', 10_000_000)
+    assert not res.successful and f'needs {need} bytes' in res.reason, res.reason
+    client.set_ok('particle_count', 200_000)
+    ros.spin_until(lambda: len(frames.wait(1)[0]) == 200_000, 30, 'frames of 200k particles')
+    client.set_ok('particle_count', 2000)
+    ros.spin_until(lambda: len(frames.wait(1)[0]) == 2000, 30, 'frames of 2000 again')
+    _, values = client.latest()
+    assert values['failures_total'] == '0', values
+    assert proc.poll() is None
+
+
+def point_bytes(x, y, z, frame_id='map'):
+    """PointStamped CDR: header (stamp, frame_id), then the point, 8-aligned."""
+    name = frame_id.encode() + b'\0'
+    body = struct.pack('<iI', 0, 0) + struct.pack('<I', len(name)) + name
+    body += b'\0' * (-len(body) % 8)
+    return b'\x00\x01\x00\x00' + body + struct.pack('<3d', x, y, z)
+
+
+def test_every_refused_setpoint_is_counted_per_topic_and_warned_with_the_count(ros):
+    proc = sim(ros, 'particle_count:=300', 'step_rate:=30.0', 'lifetime_min:=2',
+               'lifetime_max:=4')
+    client = NodeClient(ros, 'simulator', proc)
+    frames = Frames(ros)
+    frames.wait(2, timeout=30)
+    pubs = {k: ros.node.create_publisher(t, f'setpoints/{k}', RELIABLE) for k, t in (
+        ('emitter', PointStamped), ('mass', Float64), ('ejection', Vector3Stamped))}
+    for k, p in pubs.items():
+        ros.spin_until(lambda p=p: p.get_subscription_count() > 0, 20, f'setpoints/{k}')
+
+    # A good point with a 1 MB frame id: taken, and the warning shows the name cut short.
+    huge = 'f' * 1_000_000
+    pubs['emitter'].publish(point_bytes(1.0, 2.0, 0.5, huge))
+    ros.spin_until(lambda: "taken as 'map'" in client.log(), 10, 'the frame warning')
+    (line,) = [ln for ln in client.log().splitlines() if "taken as 'map'" in ln]
+    assert len(line) < 400 and '(1000000 characters)' in line, len(line)
+
+    good = point_bytes(1.0, 2.0, 0.5)
+    bad_points = [point_bytes(np.inf, 0, 0), point_bytes(1e308, 0, 0), point_bytes(30, 0, 0),
+                  good[:20], bytes(range(7)) * 9]
+    bad_masses = [0.0, -1.0, np.inf, np.nan, 1e7]
+    for buf in bad_points:
+        pubs['emitter'].publish(buf)
+        ros.spin_for(0.02)
+    for m in bad_masses:
+        pubs['mass'].publish(Float64(data=m))
+        ros.spin_for(0.02)
+    fast = Vector3Stamped()
+    fast.vector.x = 2e8
+    pubs['ejection'].publish(fast)
+
+    def counts():
+        values = client.latest()[1]
+        return {k: int(v) for k, v in values.items() if k.startswith('rejected_setpoints')}
+
+    want = {'rejected_setpoints': 11, 'rejected_setpoints[setpoints/emitter]': 5,
+            'rejected_setpoints[setpoints/mass]': 5, 'rejected_setpoints[setpoints/ejection]': 1}
+    ros.spin_until(lambda: counts() == want, 20, f'the counts {want}')
+    # One warning per topic per 5 s, the first with its reason (each reason: test_intake.py).
+    first = [ln for ln in client.log().splitlines() if 'setpoints/emitter: refused' in ln]
+    assert len(first) == 1 and 'is not finite' in first[0], first  # throttled: one per 5 s
+    assert '[1 refused on setpoints/emitter since start, 1 since the last warning]' in first[0]
+    ros.spin_for(5.2)
+    pubs['emitter'].publish(point_bytes(1e308, 0, 0))
+    ros.spin_until(lambda: '[6 refused on setpoints/emitter since start, 5 since the last '
+                   'warning]' in client.log(), 10, 'the next warning with the count')
+    # The particles still respawn at the last good emitter setpoint.
+    pts = frames.wait(1)[0]
+    reborn = pts[np.all(pts[:, 0] == pts[:, 1], axis=1), 0]
+    assert len(reborn) and np.allclose(reborn, [1.0, 2.0, 0.5]), reborn[:3]
