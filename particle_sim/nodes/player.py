@@ -45,7 +45,8 @@ class Player(Node):
     def __init__(self, bag_arg=None, skip_corrupt=False):
         super().__init__('player')
         self.values = params.declare(self, SPECS)
-        params.install(self, SPECS, self.values)
+        self._wake = threading.Event()  # a rate change (or the stop) cuts the pending wait
+        params.install(self, SPECS, self.values, apply=lambda values, changed: self._wake.set())
         v = self.values
         path = v['bag'] or bag_arg
         if not path:
@@ -140,16 +141,19 @@ class Player(Node):
         pubs = self.pubs
         for conn, stamp, data in self.reader.messages(connections=self.connections,
                                                       start=start):
-            if self.values['rate'] != rate:  # re-anchor so a live change does not jump
-                now = time.monotonic_ns()
-                t0_bag += int((now - t0_wall) * rate)
-                t0_wall, rate = now, self.values['rate']
-            due = t0_wall + (stamp - t0_bag) / rate
-            wait = (due - time.monotonic_ns()) / 1e9
-            if wait > 0 and self.stopping.wait(wait):
-                return
-            if self.stopping.is_set():
-                return
+            while True:
+                if self.values['rate'] != rate:  # re-anchor so a live change does not jump
+                    now = time.monotonic_ns()
+                    t0_bag += int((now - t0_wall) * rate)
+                    t0_wall, rate = now, self.values['rate']
+                due = t0_wall + (stamp - t0_bag) / rate
+                wait = (due - time.monotonic_ns()) / 1e9
+                woke = wait > 0 and self._wake.wait(wait)
+                self._wake.clear()
+                if self.stopping.is_set():
+                    return
+                if not woke:  # due now; else a new rate: the wait is computed again
+                    break
             late = (time.monotonic_ns() - due) / 1e9
             pubs[conn.topic].publish(bytes(data))
             self.published += 1
@@ -163,6 +167,7 @@ class Player(Node):
 
     def finish(self):
         self.stopping.set()
+        self._wake.set()
         self.thread.join(5.0)
         self.reader.close()
 
