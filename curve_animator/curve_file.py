@@ -30,6 +30,7 @@ import numpy as np
 
 from particle_sim.core.limits import MAX_DISTANCE, MAX_MASS, MAX_SPEED
 from particle_sim.transport.files import FileProblem, read_regular, regular_size
+from particle_sim.wire.reports import shorten
 
 # channel name -> its column names, in the order the channel's vector takes them
 CHANNELS: Dict[str, Tuple[str, ...]] = {
@@ -43,6 +44,7 @@ DEFAULT_COLUMNS = CHANNELS['emitter'] + CHANNELS['attractor'] + CHANNELS['mass']
 POSITIVE_COLUMNS = ('mass',)
 MAX_BYTES = 10 * 1024 * 1024
 MIN_SETS = 3
+MAX_SHOWN_PATH = 4096  # [characters] of a path in a message (Linux's PATH_MAX)
 MAX_SETS = 10_000  # 10k segments: at 60 ticks/s and t_increment 0.005 a loop of 9 hours
 # column -> largest magnitude it may take (units of the column)
 BOUNDS: Dict[str, float] = {
@@ -64,7 +66,8 @@ class CurveFileError(ValueError):
 
     def __init__(self, path: Union[str, 'os.PathLike[str]'], line: int, what: str) -> None:
         self.path, self.line, self.what = str(path), int(line), what
-        super().__init__(f'{self.path}:{self.line}: {what}')
+        # A path set over the network may be any length; a real one is under PATH_MAX.
+        super().__init__(f'{shorten(self.path, MAX_SHOWN_PATH)}:{self.line}: {what}')
 
 
 @dataclass(frozen=True)

@@ -4,6 +4,9 @@ With a display the viewer opens its window; without one it renders headless for 
 seconds, and the demo turns the PNG frames into ``out/demo.gif``. Ctrl-C or SIGTERM stops every
 node cleanly; if one node dies, the demo says which and why, and stops the others.
 
+The nodes discover each other on this machine only (``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``)
+unless ``--discovery-range`` or the variable asks otherwise (docs/security.md).
+
 Exit status: 0 when the run ended normally, 1 when a node failed, 2 (one line) when an argument
 or a node's configuration is wrong, 128 + signal when stopped.
 """
@@ -20,6 +23,7 @@ import time
 from particle_sim.ros import deps, launch_plan, ros_args
 from particle_sim.ros.processes import stop_processes
 from particle_sim.transport.dds import apply_fastdds_profile, config_path
+from particle_sim.transport.discovery import RANGES, VARIABLE, discovery_range
 
 NODES = ('simulator', 'curve_animator', 'viewer')
 _PR_SET_PDEATHSIG = 1
@@ -176,7 +180,14 @@ def parse_args(argv, environ):
                     help='run only the simulator(s) and the curve animator')
     ap.add_argument('--params', default=config_path('params.yaml'), help='ROS params file')
     ap.add_argument('--out', default='out', help='folder for frames, GIF and node logs')
+    ap.add_argument('--discovery-range', type=str.upper, choices=RANGES, default=None,
+                    help=f'how far DDS discovery reaches (default: {VARIABLE} if set, else '
+                    'LOCALHOST; SUBNET for several machines, see docs/distributed.md)')
     args = ap.parse_args(argv)
+    try:
+        args.discovery_range = discovery_range(environ, args.discovery_range)
+    except ValueError as e:
+        ap.error(str(e))
     args.headless = (not launch_plan.has_display(environ)) if args.headless == 'auto' \
         else args.headless == 'true'
     args.frames = os.path.join(args.out, 'frames')
@@ -205,6 +216,8 @@ def main(argv=None):
     # Each node applies the package profile that fits its role, unless the user set one; the
     # probe only takes part in discovery.
     apply_fastdds_profile(role='udp')
+    # The nodes and the domain probe discover as far as asked, by default this machine only.
+    env[VARIABLE] = os.environ[VARIABLE] = args.discovery_range
     env['ROS_DOMAIN_ID'] = str(pick_domain(env))
     env['PYTHONUNBUFFERED'] = '1'
     os.makedirs(args.frames, exist_ok=True)
@@ -220,7 +233,8 @@ def main(argv=None):
     signal.signal(signal.SIGINT, on_signal)
     signal.signal(signal.SIGTERM, on_signal)
     mode = f'headless for {args.duration:g} s' if args.headless else 'in a window'
-    print(f'demo: ROS_DOMAIN_ID={env["ROS_DOMAIN_ID"]}, {args.shards} simulator(s), '
+    print(f'demo: ROS_DOMAIN_ID={env["ROS_DOMAIN_ID"]}, discovery {env[VARIABLE]}, '
+          f'{args.shards} simulator(s), '
           f'viewer {mode}; logs in {os.path.join(args.out, "logs")}', flush=True)
     sup.start()
     # A headless viewer stops itself after --duration; the extra margin covers its start-up.

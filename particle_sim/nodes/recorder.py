@@ -34,6 +34,7 @@ from particle_sim.ros.diagnostics import Diagnostics
 from particle_sim.ros.node_main import StartupError, run
 from particle_sim.ros.recorder_params import SPECS
 from particle_sim.transport.topics import expected_type
+from particle_sim.wire.reports import shorten
 
 INCOMPLETE = 3  # exit status: some topic could not be recorded (docs/bag.md)
 
@@ -130,8 +131,9 @@ class Recorder(Node):
             if topic not in self.expected:
                 kinds = sorted({i.topic_type for i in infos})
                 if len(kinds) > 1:
+                    shown = ', '.join(shorten(k) for k in kinds[:5])  # names from the graph
                     self._warn_once(('several', topic), (
-                        f"publishers of several types on {topic} ({', '.join(kinds)}): not "
+                        f"publishers of several types on {topic} ({shown}): not "
                         'recording it until one type is left; name one with -p '
                         f'"topic_types:=[{topic}=pkg/msg/Type]"'))
                     continue
@@ -140,7 +142,7 @@ class Recorder(Node):
                 try:
                     split_type_name(kinds[0])
                 except TypeRefused as e:
-                    self._refuse(topic, str(e))
+                    self._refuse(topic, shorten(e, 300))
                     continue
                 self.expected[topic] = (kinds[0], 'its first publisher')
                 self.get_logger().info(f'{topic}: recording type {kinds[0]}, taken from its '
@@ -160,11 +162,11 @@ class Recorder(Node):
                 if unknown and time.monotonic() - first < 2.0:
                     continue
                 node = 'unknown node' if unknown else \
-                    f"node {i.node_namespace.rstrip('/')}/{i.node_name}"
+                    f"node {shorten(i.node_namespace.rstrip('/') + '/' + i.node_name)}"
                 self.foreign[key] = node
                 self.get_logger().warning(
-                    f'ignoring a publisher of {i.topic_type} on {topic} ({node}): this topic '
-                    f'records {msgtype} (from {origin}); its messages are not recorded')
+                    f'ignoring a publisher of {shorten(i.topic_type)} on {topic} ({node}): this '
+                    f'topic records {msgtype} (from {origin}); its messages are not recorded')
             if good:
                 self.matched.add(topic)
                 if topic not in self.subs:

@@ -35,6 +35,7 @@ from particle_sim.viewer.app import Settings, ViewerApp
 from particle_sim.viewer.controls import Controls
 from particle_sim.viewer.feed import Feed
 from particle_sim.viewer.render.colors import parse_color
+from particle_sim.wire.reports import shorten
 
 NO_PNG = 1  # exit status of a headless run that could write no PNG
 
@@ -103,7 +104,7 @@ class ViewerNode(Node):
         if self.roots.resolve(path) is None:
             return self.roots.refusal('output_dir', path)
         problem = output.writable_problem(path)
-        return f'output_dir {path}: {problem}' if problem else None
+        return f'output_dir {shorten(path)}: {problem}' if problem else None
 
     def _publish_diagnostics(self):
         app = getattr(self, 'app', None)

@@ -26,14 +26,22 @@ from particle_sim.ros.spec import Spec
 
 MAX_PARTICLES = 10_000_000
 MIN_STEP_RATE, MAX_STEP_RATE = 0.1, 10_000.0  # [Hz]
+# Every sphere costs every particle a test per step: at the default 20k particles about 40 us
+# a sphere per step with discrete detection and 120 us with continuous (the project's VM,
+# load 4), so 256 spheres take 10 / 30 ms of a step; 10k spheres stepped at 13 Hz.
+MAX_OBSTACLES = 256
 
 
 def check_obstacles(values: Sequence[float]) -> Optional[str]:
-    """``obstacles`` holds whole spheres, each radius > 0; a reason or None."""
+    """``obstacles`` holds whole spheres, at most :data:`MAX_OBSTACLES`, each radius > 0; a
+    reason or None."""
     if len(values) % SPHERE:
         return (f'obstacles must hold 4 values per sphere (x, y, z, radius): got '
                 f'{len(values)} values, {len(values) // SPHERE} spheres and '
                 f'{len(values) % SPHERE} left over')
+    if len(values) // SPHERE > MAX_OBSTACLES:
+        return (f'obstacles: {len(values) // SPHERE} spheres, more than the {MAX_OBSTACLES} '
+                'the simulator takes (each sphere costs every particle a test per step)')
     for i, r in enumerate(list(values)[SPHERE - 1::SPHERE]):
         if not r > 0:
             return f'obstacles: sphere {i} (values {SPHERE * i}..{SPHERE * i + 3}) has ' \
@@ -86,7 +94,7 @@ SPECS: Tuple[Spec, ...] = (
     Spec('obstacles', 'double[]', [], 'Spherical obstacles, a flat list of x, y, z, radius '
          'per sphere; [] for none.', units='m', rule=check_obstacles,
          constraints='4 finite values per sphere (x, y, z, radius), each radius > 0; '
-         'any number of spheres.'),
+         f'at most {MAX_OBSTACLES} spheres.'),
     Spec('collision_mode', str, 'push_out', 'Collision response.', choices=COLLISION_MODES),
     Spec('collision_detection', str, 'discrete', 'Collision test: after the step, or swept '
          'along the segment.', choices=COLLISION_DETECTIONS),

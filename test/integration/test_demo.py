@@ -99,3 +99,23 @@ def test_killing_the_demo_itself_leaves_no_orphans(ros_domain, tmp_path, start_d
     while node_pids(ros_domain) and time.monotonic() < deadline:
         time.sleep(0.2)
     assert not node_pids(ros_domain), 'nodes were orphaned by a SIGKILLed demo'
+
+
+def node_environ(pid):
+    raw = open(f'/proc/{pid}/environ', 'rb').read().split(b'\0')
+    return dict(e.decode().split('=', 1) for e in raw if b'=' in e)
+
+
+@pytest.mark.parametrize('extra, want', [((), 'LOCALHOST'),
+                                         (('--discovery-range', 'subnet'), 'SUBNET')])
+def test_the_nodes_discover_on_this_machine_unless_asked(ros_domain, start_demo, monkeypatch,
+                                                         extra, want):
+    monkeypatch.delenv('ROS_AUTOMATIC_DISCOVERY_RANGE')  # a user who set nothing
+    demo = start_demo('--duration', '0', '--no-viewer', *extra)
+    pids = wait_for(lambda: (p := node_pids(ros_domain)) and len(p) == 2 and p, 60,
+                    what='the simulator and the curve animator')
+    for pid in pids.values():
+        assert node_environ(pid)['ROS_AUTOMATIC_DISCOVERY_RANGE'] == want
+    demo.send_signal(signal.SIGTERM)
+    out, _ = demo.communicate(timeout=60)
+    assert f'discovery {want}' in out, out

@@ -171,3 +171,31 @@ def test_every_refused_setpoint_is_counted_per_topic_and_warned_with_the_count(r
     pts = frames.wait(1)[0]
     reborn = pts[np.all(pts[:, 0] == pts[:, 1], axis=1), 0]
     assert len(reborn) and np.allclose(reborn, [1.0, 2.0, 0.5]), reborn[:3]
+
+
+def test_more_spheres_than_the_cap_are_refused(ros):
+    from rcl_interfaces.srv import SetParametersAtomically
+    from rclpy.parameter import Parameter
+
+    from particle_sim.ros.simulator_params import MAX_OBSTACLES
+
+    proc = sim(ros, 'particle_count:=100')
+    client = NodeClient(ros, 'simulator', proc)
+    cli = ros.node.create_client(SetParametersAtomically, '/simulator/set_parameters_atomically')
+
+    def spheres(n):
+        centers = [float(x) for i in range(n) for x in (i % 10, i // 10 % 10, 1.0)]
+        req = SetParametersAtomically.Request(parameters=[
+            Parameter('obstacle_centers', value=centers).to_parameter_msg(),
+            Parameter('obstacle_radii', value=[0.1] * n).to_parameter_msg()])
+        return client.call(cli, req).result
+
+    res = spheres(MAX_OBSTACLES + 1)
+    assert not res.successful and f'more than the {MAX_OBSTACLES}' in res.reason, res.reason
+    assert spheres(MAX_OBSTACLES).successful
+    assert len(client.get('obstacle_radii')) == MAX_OBSTACLES
+    res = subprocess.run([f'{BIN}/simulator', '--ros-args',
+                          '-p', f'obstacle_radii:={[0.1] * 300}',
+                          '-p', f'obstacle_centers:={[0.0] * 900}'], env=ros.env(),
+                         capture_output=True, text=True, timeout=60)
+    assert res.returncode == 2 and 'more than the 256' in res.stderr, res.stderr
