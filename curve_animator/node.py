@@ -84,7 +84,7 @@ class CurveAnimator(rclpy.node.Node):
         self.roots.add(os.path.dirname(os.path.realpath(start_path)))
         self._validated = None  # (value, Loaded) parsed by the on-set check of this batch
         self._reverting = False
-        params.install(self, SPECS, self.values, self._cross_check, self._validate, self._apply)
+        params.install(self, SPECS, self.values, validate=self._validate, apply=self._apply)
         try:
             self.anim = Animation(loading.load(self._locate(start_path)),
                                   self.values['t_increment'])
@@ -117,12 +117,6 @@ class CurveAnimator(rclpy.node.Node):
         inside = [r for r in (self.roots.resolve(c) for c in candidates) if r is not None]
         return next((r for r in inside if os.path.exists(r)), inside[0] if inside else None)
 
-    @staticmethod
-    def _cross_check(candidate):
-        if not candidate['frame_id']:
-            return 'frame_id must not be empty'
-        return None
-
     def _validate(self, candidate, changed):
         """On set: a new curve file must lie in the roots and be a regular file of at most
         10 MB; a small one must parse too (``path:line: what`` otherwise)."""
@@ -130,8 +124,6 @@ class CurveAnimator(rclpy.node.Node):
         if 'curve_file' not in changed or self._reverting:
             return None
         value = changed['curve_file']
-        if not value:
-            return 'curve_file must not be empty'
         path = self._locate(value)
         if path is None:
             return self.roots.refusal('curve_file', value)

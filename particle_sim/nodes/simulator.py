@@ -30,7 +30,7 @@ from particle_sim.core.system import ParticleSystem
 from particle_sim.ros import params
 from particle_sim.ros.diagnostics import Diagnostics
 from particle_sim.ros.node_main import StartupError, run
-from particle_sim.ros.simulator_params import REPLACED, SPECS, SPHERE, cross_check
+from particle_sim.ros.simulator_params import REPLACED, SPECS, SPHERE
 from particle_sim.simulation import memory
 from particle_sim.simulation.inputs import Inputs, to_sim_params
 from particle_sim.simulation.intake import Intake
@@ -50,7 +50,7 @@ class SimulatorNode(Node):
         self.values = params.declare(self, SPECS, REPLACED)
         self._validated = None  # (changed, SimParams) of the batch the on-set check passed
         # Judge the start-up values with the same messages as a live set, before building.
-        params.install(self, SPECS, self.values, cross_check, self._validate, self._apply)
+        params.install(self, SPECS, self.values, validate=self._validate, apply=self._apply)
         v = self.values
         problem = memory.count_problem(v['particle_count'])
         if problem:

@@ -93,6 +93,9 @@ class ViewerNode(Node):
             parse_color(candidate['background'])
         except ValueError as e:
             return f'background: {e}'
+        if 0 < candidate['max_fps'] < 1:
+            return (f"max_fps must be 0 (uncapped) or at least 1, got {candidate['max_fps']}: "
+                    'the window reads the mouse and keys once a frame')
         return None
 
     def _validate(self, candidate, changed):

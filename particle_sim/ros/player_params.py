@@ -5,8 +5,9 @@ from typing import Tuple
 from particle_sim.ros.spec import Spec
 
 SPECS: Tuple[Spec, ...] = (
-    Spec('bag', str, '', 'Bag directory to play (the folder holding metadata.yaml).',
-         read_only=True),
+    Spec('bag', str, '', "Bag directory to play (the folder holding metadata.yaml); '' "
+         'takes the bag from the command line (player BAG).', read_only=True,
+         allow_empty=True),
     Spec('rate', float, 1.0, 'Playback speed factor (2.0 plays twice as fast).',
          lo=0.01, hi=100.0),
     Spec('loop', bool, False, 'Start over at the end of the bag.'),

@@ -17,7 +17,8 @@ SPECS: Tuple[Spec, ...] = (
          'topic with neither takes the type of its first publisher. Publishers of any other '
          'type are ignored and reported.', read_only=True),
     Spec('output', str, '', "Bag directory to create; '' means "
-         'rosbag2_YYYY_MM_DD-HH_MM_SS in the working directory.', read_only=True),
+         'rosbag2_YYYY_MM_DD-HH_MM_SS in the working directory.', read_only=True,
+         allow_empty=True),
     Spec('storage', str, 'mcap', 'Storage plugin.', choices=('mcap', 'sqlite3'),
          read_only=True),
     Spec('compression', str, 'none', 'zstd compresses MCAP chunks of small messages '

@@ -15,6 +15,7 @@ from typing import Any, List, Mapping, Optional, Sequence, Tuple
 import yaml
 
 from particle_sim.ros.names import name_problem
+from particle_sim.transport.files import FileProblem, read_regular
 
 # Flags that take a value, and the ones that stand alone (rcl/arguments.h, Jazzy and Kilted).
 VALUE_FLAGS = ('--params-file', '-p', '--param', '-r', '--remap', '-e', '--enclave',
@@ -22,6 +23,9 @@ VALUE_FLAGS = ('--params-file', '-p', '--param', '-r', '--remap', '-e', '--encla
 SWITCHES = ('--enable-rosout-logs', '--disable-rosout-logs', '--enable-stdout-logs',
             '--disable-stdout-logs', '--enable-external-lib-logs',
             '--disable-external-lib-logs')
+
+
+MAX_PARAMS_BYTES = 16 << 20  # a params file is a few kB; rcl would read any size whole
 
 
 class ArgumentError(Exception):
@@ -90,11 +94,10 @@ def check_params_file(path: str, flag: str = '--params-file') -> None:
         raise ArgumentError(f'{where}: is a directory, not a YAML file')
     if not os.path.isfile(path):
         raise ArgumentError(f'{where}: not a regular file')
-    try:
-        with open(path, 'rb') as f:
-            text = f.read(16 << 20)
-    except OSError as e:
-        raise ArgumentError(f'{where}: cannot read: {e.strerror}') from None
+    try:  # opened without blocking, checked again on the descriptor, bounded
+        text = read_regular(path, MAX_PARAMS_BYTES, '16 MiB')
+    except FileProblem as e:
+        raise ArgumentError(f'{where}: {e}') from None
     try:
         data = yaml.safe_load(text)
     except yaml.YAMLError as e:

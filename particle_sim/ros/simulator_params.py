@@ -11,7 +11,7 @@ of spheres in one set, ``[]`` for none), and the lifetime range is ``lifetime_ra
 ``[min, max]``. No rule spans two parameters.
 """
 
-from typing import Any, Mapping, Optional, Sequence, Tuple
+from typing import Optional, Sequence, Tuple
 
 from particle_sim.core.colors import COLOR_MODES
 from particle_sim.core.limits import (
@@ -100,9 +100,11 @@ SPECS: Tuple[Spec, ...] = (
          'along the segment.', choices=COLLISION_DETECTIONS),
     Spec('backend', str, 'auto', 'Physics backend (auto picks numba when installed).',
          choices=BACKENDS, read_only=True),
-    Spec('step_rate', float, 60.0, 'Steps per second of wall-clock (steady) time; below '
-         '0.1 Hz use paused and ~/step instead, 10 kHz is flat out.', lo=MIN_STEP_RATE,
-         hi=MAX_STEP_RATE, units='Hz'),
+    Spec('step_rate', float, 60.0, 'Steps per second of wall-clock (steady) time.',
+         lo=MIN_STEP_RATE, hi=MAX_STEP_RATE, units='Hz',
+         limits_reason=f'slower than {MIN_STEP_RATE:g} Hz a step waits over '
+         f'{1 / MIN_STEP_RATE:g} s (use paused and ~/step to go step by step); '
+         f'{MAX_STEP_RATE:g} Hz is as fast as it can'),
     Spec('color_mode', str, 'age', 'What the segment colour shows.', choices=COLOR_MODES),
     Spec('line_width', float, 0.02, 'Width of the drawn segments (scale.x).', lo=0.0, hi=10.0,
          positive=True, units='m'),
@@ -121,13 +123,6 @@ SPECS: Tuple[Spec, ...] = (
     Spec('burst_spread', float, 1.5, 'Standard deviation of the burst velocity, per axis.',
          lo=0.0, hi=1e4, units='m/s'),
 )
-
-
-def cross_check(v: Mapping[str, Any]) -> Optional[str]:
-    """Rules between parameters, on the merged candidate dict; a reason or None."""
-    if not v['frame_id']:
-        return 'frame_id must not be empty'
-    return None
 
 
 # Parameters of earlier versions, and what replaced them (a start-up with one is refused).

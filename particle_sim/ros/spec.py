@@ -9,6 +9,8 @@ import math
 from dataclasses import dataclass
 from typing import Any, Callable, Optional, Sequence
 
+from particle_sim.wire.reports import shorten
+
 NUMBER_ARRAYS = ('double[]', 'integer[]')
 
 
@@ -24,6 +26,9 @@ class Spec:
     ``ros2 param describe``. ``limits_reason`` says why the bounds are where they are; it
     ends every range refusal. ``name_kind`` (``topic`` or ``node_path``) makes each string a
     ROS name of that kind, judged by rclpy's validators in :mod:`particle_sim.ros.params`.
+    A string (and every element of a string array) must not be empty unless ``allow_empty``:
+    no frame, folder, file or name is ''. A refused value is quoted cut short (it may come
+    from another host).
     """
 
     name: str
@@ -41,6 +46,7 @@ class Spec:
     name_kind: Optional[str] = None
     rule: Optional[Callable[[Any], Optional[str]]] = None
     constraints: str = ''
+    allow_empty: bool = False
 
     def check(self, value: Any) -> Optional[str]:
         """Return None when ``value`` is acceptable, else the reason it is not."""
@@ -73,8 +79,13 @@ class Spec:
                 return f'{name} must be >= {int(self.lo)}, got {value}'
             if self.hi is not None and value > self.hi:
                 return f'{name} must be <= {int(self.hi)}, got {value}'
-        elif self.kind is str and self.choices and value not in self.choices:
-            return f"{name} must be one of {', '.join(self.choices)}, got '{value}'"
+        elif self.kind in (str, 'string[]'):
+            strings = [value] if self.kind is str else list(value)
+            if not self.allow_empty and any(v == '' for v in strings):
+                return f'{name} must not be empty' if self.kind is str else \
+                    f'{name} must not hold an empty string'
+            if self.kind is str and self.choices and value not in self.choices:
+                return f"{name} must be one of {', '.join(self.choices)}, got '{shorten(value)}'"
         return None
 
     def _bound(self, x: float) -> Any:

@@ -35,7 +35,8 @@ SPECS: Tuple[Spec, ...] = (
       lo=0.0, hi=3600.0, positive=True, units='s'),
     S('duration', float, 0.0, 'Quit after this many seconds; 0 runs until stopped.', lo=0.0,
       hi=1e9, units='s'),
-    S('max_fps', float, 60.0, 'Window frame-rate cap; 0 draws as fast as possible.', lo=0.0,
+    S('max_fps', float, 60.0, 'Window frame-rate cap, 0 or 1..1000; 0 draws as fast as '
+      'possible.', lo=0.0,
       hi=1000.0, units='Hz'),
     S('record_window', bool, False, 'Also write the window (with its panel) to output_dir '
       'every frame_interval.'),

@@ -194,10 +194,11 @@ class ViewerApp:
             if dt > 0:
                 self.fps = 1.0 / dt if self.fps == 0 else 0.9 * self.fps + 0.1 / dt
         self._last_frame = started
-        if self.s.max_fps > 0:
+        while self.s.max_fps > 0:  # re-read each slice: a new cap cuts the wait short
             rest = 1.0 / self.s.max_fps - (self.clock() - started)
-            if rest > 0:
-                time.sleep(rest)
+            if rest <= 0:
+                break
+            time.sleep(min(rest, 0.05))
 
     def _save(self, img, prefix):
         from particle_sim.viewer.render.png import save_png

@@ -68,8 +68,8 @@ def test_step_rate_refuses_what_cannot_work_and_recovers_from_the_slowest(ros):
     frames.wait(3, timeout=30)
     for bad in (1e-300, 0.02, 0.0, 2e4):
         res = client.set('step_rate', bad)
-        assert not res.successful and 'step_rate' in res.reason and '0.1' in res.reason, \
-            (bad, res.reason)
+        assert not res.successful and 'step_rate must be' in res.reason, (bad, res.reason)
+        assert 'use paused and ~/step' in res.reason or 'as fast as it can' in res.reason
     client.set_ok('step_rate', 0.1)
     ros.spin_for(0.5)
     n, t0 = len(frames.bufs), time.monotonic()

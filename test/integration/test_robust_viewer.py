@@ -98,10 +98,22 @@ def test_an_unwritable_output_dir_is_one_line_and_exit_2(ros, tmp_path):
     assert 'Traceback' not in res.stderr
 
 
+def test_empty_names_are_one_line_and_exit_2(ros, tmp_path):
+    for param in ('fixed_frame', 'output_dir', 'background'):
+        res = subprocess.run([f'{BIN}/viewer', '--ros-args', '-p', 'headless:=true',
+                              '-p', f'output_dir:={tmp_path}', '-p', f"{param}:=''"],
+                             env=ros.env(), capture_output=True, text=True, timeout=60)
+        err = res.stderr.strip().splitlines()
+        assert res.returncode == 2 and len(err) == 1, (param, res.stdout + res.stderr)
+        assert f'{param} must not be empty' in err[0], err
+
+
 def test_output_dir_sets_stay_in_the_roots_and_writable(ros, tmp_path):
     out = tmp_path / 'frames'
     proc = viewer(ros, out, '-p', 'frame_interval:=0.3')
     client = NodeClient(ros, 'viewer', proc)
+    res = client.set('max_fps', 0.001)  # a window reading its keys every 1000 s
+    assert not res.successful and 'max_fps must be 0 (uncapped) or at least 1' in res.reason
     for path in ('/etc/shadow', '/etc/no_such_folder', '/root/.ssh', f'{out}/../../elsewhere'):
         res = client.set('output_dir', path)
         assert not res.successful and 'outside the folders in output_roots' in res.reason, \

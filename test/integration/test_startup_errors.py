@@ -30,6 +30,9 @@ def files(tmp):
     (tmp / 'a_dir').mkdir()
     (tmp / 'bag_out').mkdir()
     (tmp / 'demo.yaml').write_text('simulator:\n  ros__parameters:\n    restitution: 7.0\n')
+    os.mkfifo(tmp / 'fifo.yaml')  # a FIFO nobody writes: reading it would block for ever
+    with open(tmp / 'huge.yaml', 'wb') as f:
+        f.truncate((16 << 20) + 1)  # sparse: over the 16 MiB a params file may have
 
 
 def table(tmp):
@@ -43,6 +46,8 @@ def table(tmp):
         ('simulator', (*pf, f'{d}/malformed.yaml'), {}, ('malformed.yaml', 'YAML', 'line 2')),
         ('simulator', (*pf, f'{d}/list.yaml'), {}, ('list.yaml', 'node names')),
         ('simulator', (*pf, f'{d}/mixed.yaml'), {}, ('mixed.yaml',)),
+        ('simulator', (*pf, f'{d}/fifo.yaml'), {}, ('fifo.yaml', 'not a regular file')),
+        ('simulator', (*pf, f'{d}/huge.yaml'), {}, ('huge.yaml', 'over the 16 MiB limit')),
         ('simulator', ('--ros-args', '--params-file'), {}, ('--params-file', 'value')),
         ('simulator', ('--ros-args', '--bogus'), {}, ('--bogus',)),
         ('simulator', ('--ros-args', '-r', '__node:=1bad'), {}, ('__node:=1bad', 'number')),
@@ -78,6 +83,10 @@ def table(tmp):
         ('viewer', ('--ros-args', *VIEWER, '-p', 'animator_node:=/ns/a.b'), {},
          ('animator_node', 'a.b')),
         ('viewer', ('--ros-args', *VIEWER, '-p', 'background:=purple'), {}, ('background',)),
+        ('viewer', ('--ros-args', *VIEWER, '-p', "fixed_frame:=''"), {},
+         ('fixed_frame', 'empty')),
+        ('curve_animator', ('--ros-args', '-p', f'curve_file:={d}/fifo.yaml'), {},
+         ('fifo.yaml', 'not a regular file: a FIFO')),
         ('viewer', ('--ros-args', '--params-file', f'{d}/a_dir'), {}, ('a_dir', 'directory')),
         ('recorder', ('--ros-args', '-p', "topics:=['bad topic']", '-p',
                       f'output:={d}/o1'), {}, ('topics', "'bad topic'")),

@@ -170,3 +170,36 @@ def test_descriptors_show_type_range_and_array_rules():
     assert lt.type == T.INTEGER_ARRAY.value and 'min <= max' in lt.additional_constraints
     w = params.descriptor(by_name['wind'])
     assert w.additional_constraints == 'Exactly 3 values, each finite.'
+
+
+def test_no_string_parameter_takes_an_empty_string_unless_it_means_something():
+    """'' is refused for every frame, folder, file, name and choice; only the two parameters
+    whose '' has a meaning (a default bag name, the bag from the command line) take it."""
+    from curve_animator.params import SPECS as ANIMATOR
+    from particle_sim.ros.player_params import SPECS as PLAYER
+    from particle_sim.ros.recorder_params import SPECS as RECORDER
+    from particle_sim.ros.simulator_params import SPECS as SIMULATOR
+    from particle_sim.ros.viewer_params import SPECS as VIEWER
+
+    allowed = set()
+    for table in (SIMULATOR, VIEWER, RECORDER, PLAYER, ANIMATOR):
+        for s in table:
+            if s.kind is str:
+                reason = s.check('')
+            elif s.kind == 'string[]':
+                reason = s.check(['ok', ''])
+            else:
+                continue
+            if reason is None:
+                allowed.add(s.name)
+            else:
+                assert 'empty' in reason or 'must be one of' in reason, (s.name, reason)
+    assert allowed == {'output', 'bag'}
+
+
+def test_a_refused_choice_quotes_the_value_cut_short():
+    from particle_sim.ros.simulator_params import SPECS
+
+    spec = next(s for s in SPECS if s.name == 'color_mode')
+    reason = spec.check('x' * 100_000)
+    assert len(reason) < 300 and '(100000 characters)' in reason

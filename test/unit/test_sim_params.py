@@ -6,7 +6,7 @@ import numpy as np
 import yaml
 
 from conftest import REPO
-from particle_sim.ros.simulator_params import SPECS, cross_check
+from particle_sim.ros.simulator_params import SPECS
 from particle_sim.simulation.inputs import to_sim_params
 from particle_sim.wire.scene_markers import scene_markers
 
@@ -23,7 +23,6 @@ def test_params_yaml_covers_every_spec_and_passes_every_check():
     assert set(section) == set(BY_NAME)
     values = defaults() | section
     assert all(BY_NAME[k].check(v) is None for k, v in values.items())
-    assert cross_check(values) is None
     p = to_sim_params(values)
     assert p.obstacle_centers.shape == (4, 3) and p.obstacle_radii.tolist() == [
         0.55, 0.45, 0.4, 0.5]
@@ -35,8 +34,7 @@ def test_params_yaml_covers_every_spec_and_passes_every_check():
 
 def test_no_rule_spans_two_parameters_and_the_one_value_rules_name_the_problem():
     """Every single set (what ros2 param set / load send) is judged on its own."""
-    assert cross_check(defaults() | {'lifetime_range': [10, 5]}) is None
-    assert 'frame_id' in cross_check(defaults() | {'frame_id': ''})
+    assert BY_NAME['frame_id'].check('') == 'frame_id must not be empty'
     r = BY_NAME['lifetime_range']
     assert r.check([10, 5]) == 'lifetime_range must be [min, max] with min <= max, got [10, 5]'
     assert r.check([5, 10]) is None and r.check([7, 7]) is None
@@ -49,6 +47,10 @@ def test_no_rule_spans_two_parameters_and_the_one_value_rules_name_the_problem()
     assert o.check([0, 0, 1, 0.5, 1, 1, 1, 0.0]) == (
         'obstacles: sphere 1 (values 4..7) has radius 0.0; it must be > 0')
     assert 'finite' in o.check([0, float('nan'), 1, 0.5])
+    assert o.check([0.0, 0.0, 1.0, 0.5] * 256) is None
+    assert o.check([0.0, 0.0, 1.0, 0.5] * 257) == (
+        'obstacles: 257 spheres, more than the 256 the simulator takes (each sphere costs '
+        'every particle a test per step)')
 
 
 def test_scene_markers_draw_what_the_parameters_say():
