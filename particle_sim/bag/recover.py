@@ -51,11 +51,13 @@ from particle_sim.bag.mcap_read import (
     record_head,
 )
 from particle_sim.bag.types import TypeRefused, split_type_name
+from particle_sim.transport.files import FileProblem, read_regular, regular_size
 
 __all__ = ['BagError', 'recover', 'scan_mcap', 'check_bag', 'metadata_dict']
 
 KNOWN_OPS = {m.OP_HEADER, m.OP_SCHEMA, m.OP_CHANNEL, m.OP_MESSAGE, m.OP_CHUNK,
              m.OP_MESSAGE_INDEX, m.OP_METADATA, 0x09, 0x0A, m.OP_DATA_END}
+MAX_METADATA_BYTES = 16 << 20  # a metadata.yaml is a few kB; rosbags would read any size whole
 _WINDOW = 16 << 20  # resync searches this much of the file at a time
 _CANDIDATE = re.compile(rb'[\x03\x04\x06]')  # records worth resyncing on: schema, channel, chunk
 
@@ -443,14 +445,31 @@ def _yaml(data):
     return out.getvalue()
 
 
-def _read_metadata(bag):
+def _metadata_text(bag):
+    """The text of ``bag``/metadata.yaml: a regular file of at most 16 MiB, read without
+    blocking; :class:`BagError` (naming the file) otherwise."""
     path = Path(bag) / 'metadata.yaml'
-    if not path.is_file():
-        return None
     try:
-        info = YAML(typ='safe').load(path.read_text('utf8'))['rosbag2_bagfile_information']
+        return read_regular(str(path), MAX_METADATA_BYTES, '16 MiB').decode('utf8', 'replace')
+    except FileProblem as e:
+        raise BagError(f'{path}: {e}') from None
+
+
+def _regular(path):
+    """``path`` is a regular file (``stat`` only, so a FIFO or a device never blocks), else
+    :class:`BagError` naming it."""
+    try:
+        regular_size(str(path), 1 << 62)
+    except FileProblem as e:
+        raise BagError(f'{path}: {e}') from None
+
+
+def _read_metadata(bag):
+    """The ``rosbag2_bagfile_information`` dict, or None when there is no usable one."""
+    try:
+        info = YAML(typ='safe').load(_metadata_text(bag))['rosbag2_bagfile_information']
         return info if isinstance(info, dict) else None
-    except Exception:  # noqa: BLE001 - an unreadable metadata.yaml is rebuilt
+    except Exception:  # noqa: BLE001 - a missing or unreadable metadata.yaml is rebuilt
         return None
 
 
@@ -514,6 +533,8 @@ def _storage_files(bag):
     for ext in ('.mcap', '.db3'):
         files = sorted(bag.glob('*' + ext))
         if files:
+            for f in files:
+                _regular(f)  # a FIFO would block the scan, a device never end
             return files
     raise BagError(f'{bag} holds no .mcap or .db3 file')
 
@@ -725,15 +746,30 @@ def _recover_sqlite(bag, data):
 
 
 def check_bag(bag):
-    """Raise :class:`BagError` with advice when ``bag`` is missing pieces a reader needs."""
+    """Raise :class:`BagError` with advice when ``bag`` is missing pieces a reader needs.
+
+    Every file a reader would open (``metadata.yaml``, the storage files it lists, every
+    ``.mcap`` and ``.db3``) must be a regular file, judged by ``stat`` before anything is
+    opened, so a FIFO or a device in a bag cannot block the player; ``metadata.yaml`` is read
+    without blocking and at most 16 MiB of it.
+    """
     bag = Path(bag)
     if not bag.exists():
         raise BagError(f'bag {bag} does not exist')
     if not bag.is_dir():
         raise BagError(f'{bag} is not a bag directory (give the folder holding metadata.yaml)')
-    if not (bag / 'metadata.yaml').is_file():
+    if not os.path.lexists(bag / 'metadata.yaml'):
         raise BagError(f'{bag} has no metadata.yaml; if its recorder was killed, run '
                        f'`recorder --recover {bag}`')
+    text = _metadata_text(bag)
+    try:
+        info = YAML(typ='safe').load(text)['rosbag2_bagfile_information']
+        listed = [bag / Path(str(p)).name for p in info.get('relative_file_paths') or []]
+    except Exception:  # noqa: BLE001 - the reader reports a malformed metadata.yaml itself
+        listed = []
+    for path in sorted({*listed, *bag.glob('*.mcap'), *bag.glob('*.db3')}):
+        if os.path.lexists(path):
+            _regular(path)
     for mcap in bag.glob('*.mcap'):
         with mcap.open('rb') as f:
             head = f.read(8)

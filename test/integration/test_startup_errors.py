@@ -33,6 +33,16 @@ def files(tmp):
     os.mkfifo(tmp / 'fifo.yaml')  # a FIFO nobody writes: reading it would block for ever
     with open(tmp / 'huge.yaml', 'wb') as f:
         f.truncate((16 << 20) + 1)  # sparse: over the 16 MiB a params file may have
+    # Bags whose files would block or balloon a reader.
+    for bag in ('fifo_meta_bag', 'fifo_mcap_bag', 'huge_meta_bag'):
+        (tmp / bag).mkdir()
+    os.mkfifo(tmp / 'fifo_meta_bag' / 'metadata.yaml')
+    (tmp / 'fifo_mcap_bag' / 'metadata.yaml').write_text(
+        'rosbag2_bagfile_information: {version: 9, storage_identifier: mcap, '
+        'relative_file_paths: [b.mcap]}\n')
+    os.mkfifo(tmp / 'fifo_mcap_bag' / 'b.mcap')
+    with open(tmp / 'huge_meta_bag' / 'metadata.yaml', 'wb') as f:
+        f.truncate((16 << 20) + 1)
 
 
 def table(tmp):
@@ -101,6 +111,10 @@ def table(tmp):
         ('player', ('a', 'b'), {}, ("'b'",)),
         ('player', (f'{d}/x', '--ros-args', '-p', "topics:=['1x']"), {}, ('topics', '1x')),
         ('player', ('--ros-args', '--bogus'), {}, ('--bogus',)),
+        ('player', (f'{d}/fifo_meta_bag',), {}, ('metadata.yaml', 'not a regular file: a FIFO')),
+        ('player', (f'{d}/fifo_mcap_bag',), {}, ('b.mcap', 'not a regular file: a FIFO')),
+        ('player', (f'{d}/huge_meta_bag',), {}, ('metadata.yaml', 'over the 16 MiB limit')),
+        ('recorder', ('--recover', f'{d}/fifo_mcap_bag'), {}, ('b.mcap', 'a FIFO')),
         ('demo', ('--bogus',), {}, ('--bogus',)),
         ('demo', ('--shards', '0'), {}, ('--shards',)),
         ('demo', ('--params', f'{d}/a_dir'), {}, ('a_dir', 'directory')),
