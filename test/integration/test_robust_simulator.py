@@ -121,8 +121,7 @@ def point_bytes(x, y, z, frame_id='map'):
 
 
 def test_every_refused_setpoint_is_counted_per_topic_and_warned_with_the_count(ros):
-    proc = sim(ros, 'particle_count:=300', 'step_rate:=30.0', 'lifetime_min:=2',
-               'lifetime_max:=4')
+    proc = sim(ros, 'particle_count:=300', 'step_rate:=30.0', 'lifetime_range:=[2, 4]')
     client = NodeClient(ros, 'simulator', proc)
     frames = Frames(ros)
     frames.wait(2, timeout=30)
@@ -174,28 +173,22 @@ def test_every_refused_setpoint_is_counted_per_topic_and_warned_with_the_count(r
 
 
 def test_more_spheres_than_the_cap_are_refused(ros):
-    from rcl_interfaces.srv import SetParametersAtomically
-    from rclpy.parameter import Parameter
-
     from particle_sim.ros.simulator_params import MAX_OBSTACLES
 
     proc = sim(ros, 'particle_count:=100')
     client = NodeClient(ros, 'simulator', proc)
-    cli = ros.node.create_client(SetParametersAtomically, '/simulator/set_parameters_atomically')
 
-    def spheres(n):
-        centers = [float(x) for i in range(n) for x in (i % 10, i // 10 % 10, 1.0)]
-        req = SetParametersAtomically.Request(parameters=[
-            Parameter('obstacle_centers', value=centers).to_parameter_msg(),
-            Parameter('obstacle_radii', value=[0.1] * n).to_parameter_msg()])
-        return client.call(cli, req).result
+    def spheres(n):  # [x, y, z, radius] per sphere, on a 10 x 10 grid at z = 1
+        return [float(x) for i in range(n) for x in (i % 10, i // 10 % 10, 1.0, 0.1)]
 
-    res = spheres(MAX_OBSTACLES + 1)
-    assert not res.successful and f'more than the {MAX_OBSTACLES}' in res.reason, res.reason
-    assert spheres(MAX_OBSTACLES).successful
-    assert len(client.get('obstacle_radii')) == MAX_OBSTACLES
-    res = subprocess.run([f'{BIN}/simulator', '--ros-args',
-                          '-p', f'obstacle_radii:={[0.1] * 300}',
-                          '-p', f'obstacle_centers:={[0.0] * 900}'], env=ros.env(),
+    res = client.set('obstacles', spheres(MAX_OBSTACLES + 1))
+    assert not res.successful and f'{MAX_OBSTACLES + 1} spheres, more than the ' \
+        f'{MAX_OBSTACLES}' in res.reason, res.reason
+    client.set_ok('obstacles', spheres(MAX_OBSTACLES))
+    assert len(client.get('obstacles')) == 4 * MAX_OBSTACLES
+    res = subprocess.run([f'{BIN}/simulator', '--ros-args', '-p',
+                          f'obstacles:={spheres(300)}'], env=ros.env(),
                          capture_output=True, text=True, timeout=60)
-    assert res.returncode == 2 and 'more than the 256' in res.stderr, res.stderr
+    err = res.stderr.strip().splitlines()
+    assert res.returncode == 2 and len(err) == 1 and '300 spheres, more than the 256' in err[0], \
+        res.stderr
