@@ -5,7 +5,8 @@ No ROS imports (and no ``launch``): ``launch/particles_launch.py`` turns each
 (:meth:`NodePlan.ros_args`), so both start the same processes, and tests check the plan
 without ``launch`` installed. Every bad argument is refused with one line naming it
 (:class:`LaunchArgumentError`). Each node applies the Fast DDS profile of its role itself
-(``ros/node_main.run``), so the plan carries no environment.
+(``ros/node_main.run``); the one variable the plan gives every node is the discovery range
+(:func:`environment`: LOCALHOST unless the user asks for more, transport/discovery.py).
 """
 
 import math
@@ -20,6 +21,7 @@ from curve_animator import curve_file
 from particle_sim.ros.simulator_params import MAX_PARTICLES
 from particle_sim.transport import shards as sharding
 from particle_sim.transport.dds import config_path
+from particle_sim.transport.discovery import RANGES, VARIABLE, discovery_range
 
 MAX_SHARDS = 64  # one simulator process each; far beyond what a machine's cores pay off
 TRUE, FALSE = ('true', '1', 'yes', 'on'), ('false', '0', 'no', 'off')
@@ -36,6 +38,9 @@ ARGUMENTS: Tuple[Tuple[str, str, str], ...] = (
     ('use_viewer', 'true', 'start the viewer: true or false'),
     ('shards', '1', f'number of simulator processes, 1 to {MAX_SHARDS}; with more than one '
      'they run in /shard0 ... and share the setpoints'),
+    ('discovery_range', '', f'how far DDS discovery reaches: {", ".join(RANGES)} (\'\' '
+     f'takes {VARIABLE} if set, else LOCALHOST: this machine only; SUBNET for several '
+     'machines, see docs/distributed.md)'),
 )
 
 
@@ -52,6 +57,7 @@ class Options:
     headless: Optional[bool] = None
     use_viewer: bool = True
     shards: int = 1
+    discovery_range: str = ''  # '' : the user's variable, else LOCALHOST
 
 
 @dataclass(frozen=True)
@@ -140,7 +146,8 @@ def parse(arguments: Mapping[str, str]) -> Options:
     if shards is None:  # the other checks need a shard count
         raise LaunchArgumentError('\n'.join(errors))
     options = Options(curve_file=raw['curve_file'].strip(), particle_count=count,
-                      headless=headless, use_viewer=use_viewer is not False, shards=shards)
+                      headless=headless, use_viewer=use_viewer is not False, shards=shards,
+                      discovery_range=raw['discovery_range'].strip().upper())
     errors += problems(options)
     if errors:
         raise LaunchArgumentError('\n'.join(errors))
@@ -157,6 +164,9 @@ def problems(o: Options, spell: Callable[[str, Any], str] = launch_spelling) -> 
     ``spell(name, value)`` writes an argument as its user typed it (``shards:=0``).
     """
     out = []
+    if o.discovery_range and o.discovery_range not in RANGES:
+        out.append(f'{spell("discovery_range", o.discovery_range)}: must be one of '
+                   f'{", ".join(RANGES)}')
     if not 1 <= o.shards <= MAX_SHARDS:
         out.append(f'{spell("shards", o.shards)}: must be a whole number from 1 to '
                    f'{MAX_SHARDS}')
@@ -180,6 +190,13 @@ def problems(o: Options, spell: Callable[[str, Any], str] = launch_spelling) -> 
             except curve_file.CurveFileError as e:
                 out.append(f'{spell("curve_file", o.curve_file)}: {e}')
     return out
+
+
+def environment(o: Options, environ: Mapping[str, str]) -> Dict[str, str]:
+    """The variables every planned node starts with: the discovery range, ``o``'s, else the
+    user's ``ROS_AUTOMATIC_DISCOVERY_RANGE`` in ``environ``, else LOCALHOST. Raises
+    ValueError for a range that is none of :data:`RANGES`."""
+    return {VARIABLE: discovery_range(environ, o.discovery_range or None)}
 
 
 def shard(i: int, parameters: Mapping[str, Any]) -> NodePlan:

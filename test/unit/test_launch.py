@@ -18,7 +18,8 @@ from particle_sim.ros.simulator_params import MAX_PARTICLES
 from particle_sim.transport.dds import config_path
 
 LAUNCH = os.path.join(REPO, 'launch', 'particles_launch.py')
-ARGS = {'curve_file', 'particle_count', 'headless', 'use_viewer', 'shards'}
+ARGS = {'curve_file', 'particle_count', 'headless', 'use_viewer', 'shards', 'discovery_range'}
+RANGE = 'ROS_AUTOMATIC_DISCOVERY_RANGE'
 SHARED = ['setpoints/emitter', 'setpoints/attractor', 'setpoints/mass', 'setpoints/ejection',
           'scene/markers']
 
@@ -104,6 +105,25 @@ def test_several_bad_arguments_give_one_line_each_and_a_bad_curve_its_file_line(
     with pytest.raises(LaunchArgumentError) as e:
         parse({'curve_file': str(bad)})
     assert str(e.value).startswith(f'curve_file:={bad}: {bad}:2: ')
+
+
+@pytest.mark.parametrize('given, environ, want', [
+    ({}, {}, 'LOCALHOST'),                                    # this machine unless asked
+    ({}, {RANGE: 'SUBNET'}, 'SUBNET'),                        # the user's variable
+    ({'discovery_range': 'subnet'}, {}, 'SUBNET'),            # the launch argument
+    ({'discovery_range': 'OFF'}, {RANGE: 'SUBNET'}, 'OFF'),   # the argument wins
+])
+def test_every_node_gets_localhost_discovery_unless_asked(given, environ, want):
+    assert launch_plan.environment(parse(given), environ) == {RANGE: want}
+
+
+def test_a_bad_discovery_range_is_one_line():
+    with pytest.raises(LaunchArgumentError) as e:
+        parse({'discovery_range': 'everywhere'})
+    assert str(e.value) == ('discovery_range:=EVERYWHERE: must be one of LOCALHOST, SUBNET, '
+                            'OFF, SYSTEM_DEFAULT')
+    with pytest.raises(ValueError, match='ROS_AUTOMATIC_DISCOVERY_RANGE .MARS. is not one'):
+        launch_plan.environment(parse({}), {RANGE: 'MARS'})
 
 
 def test_whole_numbers_take_the_usual_spellings():
@@ -214,6 +234,7 @@ def _launch(monkeypatch, **given):
 def test_the_launch_file_declares_the_plans_arguments_and_wraps_each_planned_node(monkeypatch):
     monkeypatch.delenv('DISPLAY', raising=False)
     monkeypatch.delenv('WAYLAND_DISPLAY', raising=False)
+    monkeypatch.delenv(RANGE, raising=False)
     declared, nodes = _launch(monkeypatch, shards='2', particle_count='5000')
     assert declared == {name: default for name, default, _ in launch_plan.ARGUMENTS}
     assert set(declared) == ARGS
@@ -223,8 +244,15 @@ def test_the_launch_file_declares_the_plans_arguments_and_wraps_each_planned_nod
         assert kw == dict(package='particle_sim', executable=n.executable, name=n.name,
                           namespace=n.namespace,
                           parameters=['/share/particle_sim/config/params.yaml', n.parameters],
-                          remappings=list(n.remappings), output='screen')
+                          remappings=list(n.remappings),
+                          additional_env={RANGE: 'LOCALHOST'}, output='screen')
     assert nodes[-1]['parameters'][1]['headless'] is True  # auto, and no display here
+    # Multi-host on request, by the argument or by the variable.
+    _, nodes = _launch(monkeypatch, discovery_range='SUBNET')
+    assert {kw['additional_env'][RANGE] for kw in nodes} == {'SUBNET'}
+    monkeypatch.setenv(RANGE, 'SUBNET')
+    _, nodes = _launch(monkeypatch)
+    assert {kw['additional_env'][RANGE] for kw in nodes} == {'SUBNET'}
 
 
 def test_the_launch_file_stops_on_a_bad_argument_with_its_line(monkeypatch):
