@@ -34,7 +34,6 @@ from particle_sim.viewer import output
 from particle_sim.viewer.app import Settings, ViewerApp
 from particle_sim.viewer.controls import Controls
 from particle_sim.viewer.feed import Feed
-from particle_sim.viewer.render.colors import parse_color
 from particle_sim.wire.reports import shorten
 
 NO_PNG = 1  # exit status of a headless run that could write no PNG
@@ -52,8 +51,7 @@ class ViewerNode(Node):
             deps.require('glfw', 'imgui_bundle')
         self.settings = Settings(**{k: self.values[k] for k in SETTINGS})
         self.roots = Roots(self.values['output_roots'], 'output_roots')
-        params.install(self, SPECS, self.values, self._cross_check, self._validate,
-                       apply=self._apply)
+        params.install(self, SPECS, self.values, validate=self._validate, apply=self._apply)
         log = self.get_logger()
         topics = list(self.values['segment_topics'])
         if not topics:
@@ -86,17 +84,6 @@ class ViewerNode(Node):
                                  set_param=self.set_own, log=log.info, warn=log.warning)
         except ContextError as e:
             raise StartupError(str(e)) from None
-
-    @staticmethod
-    def _cross_check(candidate):
-        try:
-            parse_color(candidate['background'])
-        except ValueError as e:
-            return f'background: {e}'
-        if 0 < candidate['max_fps'] < 1:
-            return (f"max_fps must be 0 (uncapped) or at least 1, got {candidate['max_fps']}: "
-                    'the window reads the mouse and keys once a frame')
-        return None
 
     def _validate(self, candidate, changed):
         """On set: a new output_dir must lie in output_roots and be writable (nothing is

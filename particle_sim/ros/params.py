@@ -36,6 +36,7 @@ from rclpy.parameter import Parameter
 
 from particle_sim.ros.names import name_problem
 from particle_sim.ros.spec import Spec
+from particle_sim.wire.reports import shorten
 
 _TYPES = {
     bool: ParameterType.PARAMETER_BOOL,
@@ -49,9 +50,8 @@ _TYPES = {
 T = Parameter.Type
 _ARRAYS = (T.BYTE_ARRAY, T.BOOL_ARRAY, T.INTEGER_ARRAY, T.DOUBLE_ARRAY, T.STRING_ARRAY)
 
-# name -> value; cross_check(candidate), validate(candidate, changed), apply(values, changed)
+# name -> value; validate(candidate, changed), apply(values, changed)
 Values = Dict[str, Any]
-CrossCheck = Callable[[Values], Optional[str]]
 Validate = Callable[[Values, Values], Optional[str]]
 Apply = Callable[[Values, Values], None]
 
@@ -264,7 +264,7 @@ def check_value(spec: Spec, value: Any) -> Optional[str]:
         problem = name_problem(spec.name_kind, name)
         if problem:
             noun = 'node name' if spec.name_kind == 'node_path' else f'{spec.name_kind} name'
-            return f"{spec.name}: '{name}' is not a valid {noun}: {problem}"
+            return f"{spec.name}: '{shorten(name)}' is not a valid {noun}: {problem}"
     return None
 
 
@@ -272,7 +272,6 @@ def install(
     node: Node,
     specs: Sequence[Spec],
     values: Values,
-    cross_check: Optional[CrossCheck] = None,
     validate: Optional[Validate] = None,
     apply: Optional[Apply] = None,
 ) -> Callbacks:
@@ -280,15 +279,15 @@ def install(
     in the post-set one.
 
     Before the set, each value the CLI spells differently becomes the declared type
-    (:func:`coerce`). On set, nothing changes: each value is checked against its spec, then
-    ``cross_check(candidate)`` judges the rules between parameters on the merged candidate
-    dict, then ``validate(candidate, changed)`` may still refuse with a reason (it may build
+    (:func:`coerce`). On set, nothing changes: each value is checked against its spec (its
+    range and its ``rule``; no rule spans two parameters, so every single set, as ``ros2 param
+    set`` and ``load`` send them, is judged on its own), then ``validate(candidate, changed)``
+    may still refuse the batch, merged into the current values, with a reason (it may build
     what the values describe to judge them, but must not change the node). After rclpy has
-    stored the
-    batch, the post-set callback updates ``values`` (the node's live dict) and calls
-    ``apply(values, changed)``; an exception there is logged, never raised into the executor.
-    The start-up values are checked the same way (spec and ``cross_check``): a bad one raises
-    ValueError, which ``node_main`` prints as a one-line error.
+    stored the batch, the post-set callback updates ``values`` (the node's live dict) and
+    calls ``apply(values, changed)``; an exception there is logged, never raised into the
+    executor. The start-up values are checked against their specs the same way: a bad one
+    raises ValueError, which ``node_main`` prints as a one-line error.
     """
     by_name = {s.name: s for s in specs}
 
@@ -306,9 +305,7 @@ def install(
                 return SetParametersResult(successful=False, reason=reason)
         changed = changes(params)
         candidate = dict(values, **changed)
-        reason = cross_check(candidate) if cross_check is not None else None
-        if not reason and validate is not None and changed:
-            reason = validate(candidate, changed)
+        reason = validate(candidate, changed) if validate is not None and changed else None
         if reason:
             return SetParametersResult(successful=False, reason=reason)
         return SetParametersResult(successful=True)
@@ -329,8 +326,6 @@ def install(
     reason = None
     for s in specs:
         reason = reason or check_value(s, values[s.name])
-    if reason is None and cross_check is not None:
-        reason = cross_check(values)
     if reason:
         raise ValueError(f'bad parameter at start-up: {reason}')
     node.add_pre_set_parameters_callback(pre_set)

@@ -11,7 +11,7 @@ of spheres in one set, ``[]`` for none), and the lifetime range is ``lifetime_ra
 ``[min, max]``. No rule spans two parameters.
 """
 
-from typing import Optional, Sequence, Tuple
+from typing import Any, Dict, Optional, Sequence, Tuple
 
 from particle_sim.core.colors import COLOR_MODES
 from particle_sim.core.limits import (
@@ -20,6 +20,7 @@ from particle_sim.core.limits import (
     COLLISION_MODES,
     MAX_DISTANCE,
     MAX_MASS,
+    MAX_SPEED,
 )
 from particle_sim.core.sim_params import SPHERE
 from particle_sim.ros.spec import Spec
@@ -30,6 +31,15 @@ MIN_STEP_RATE, MAX_STEP_RATE = 0.1, 10_000.0  # [Hz]
 # a sphere per step with discrete detection and 120 us with continuous (the project's VM,
 # load 4), so 256 spheres take 10 / 30 ms of a step; 10k spheres stepped at 13 Hz.
 MAX_OBSTACLES = 256
+# Every coordinate and every velocity component is bounded by itself (no rule spans two
+# parameters): positions by the scene's own limit, velocities by the speed clip.
+POSITION: Dict[str, Any] = dict(
+    lo=-MAX_DISTANCE, hi=MAX_DISTANCE, units='m',
+    limits_reason=f'coordinates are within {MAX_DISTANCE:g} m of the origin, as far_distance '
+    'is, so every distance and sum stays finite')
+VELOCITY: Dict[str, Any] = dict(
+    lo=-MAX_SPEED, hi=MAX_SPEED, units='m/s',
+    limits_reason=f'{MAX_SPEED:g} m/s per axis is the speed clip of the physics')
 
 
 def check_obstacles(values: Sequence[float]) -> Optional[str]:
@@ -62,7 +72,7 @@ SPECS: Tuple[Spec, ...] = (
     Spec('restitution', float, 0.6, 'c: share of the normal speed kept after a bounce.',
          lo=0.0, hi=1.0),
     Spec('wind', 'double[]', [0.4, 0.0, 0.0], 'v_wind, the wind velocity (x, y, z).',
-         length=3, units='m/s'),
+         length=3, **VELOCITY),
     Spec('k1', float, 6.0, 'Attractor strength.', lo=0.0, hi=1e6, units='m^3/s^2'),
     Spec('k2', float, 0.25, 'Viscous drag coefficient.', lo=0.0, hi=1e6, units='kg/s'),
     Spec('particle_count', int, 20000, 'Number of live particles; changes grow or shrink the '
@@ -74,7 +84,7 @@ SPECS: Tuple[Spec, ...] = (
     Spec('mass_spread', float, 0.3, 'New masses are uniform in mean +- spread.', lo=0.0,
          hi=1e6, units='kg'),
     Spec('ejection_velocity', 'double[]', [2.5, 0.0, 3.5], 'Mean ejection velocity (x, y, z).',
-         length=3, units='m/s'),
+         length=3, **VELOCITY),
     Spec('ejection_spread', float, 0.8, 'Standard deviation of the ejection velocity, per '
          'axis.', lo=0.0, hi=1e4, units='m/s'),
     Spec('lifetime_range', 'integer[]', [120, 480], 'Shortest and longest lifetime of a new '
@@ -82,19 +92,19 @@ SPECS: Tuple[Spec, ...] = (
          units='steps', rule=check_range,
          constraints='Two integers [min, max], 1 <= min <= max <= 1000000000.'),
     Spec('emitter_position', 'double[]', [-3.0, 0.0, 0.3], 'Where particles (re)spawn.',
-         length=3, units='m'),
+         length=3, **POSITION),
     Spec('attractor_position', 'double[]', [1.5, 0.0, 2.5], 'Position of the attractor.',
-         length=3, units='m'),
+         length=3, **POSITION),
     Spec('scene_center', 'double[]', [0.0, 0.0, 0.0], 'Centre that far_distance is measured '
-         'from.', length=3, units='m'),
+         'from.', length=3, **POSITION),
     Spec('capture_radius', float, 0.12, 'Respawn a particle this close to the attractor.',
          lo=0.0, hi=1e4, units='m'),
     Spec('far_distance', float, 25.0, 'Respawn a particle this far from scene_center.',
          lo=0.0, hi=MAX_DISTANCE, positive=True, units='m'),
     Spec('obstacles', 'double[]', [], 'Spherical obstacles, a flat list of x, y, z, radius '
-         'per sphere; [] for none.', units='m', rule=check_obstacles,
+         'per sphere; [] for none.', rule=check_obstacles, **POSITION,
          constraints='4 finite values per sphere (x, y, z, radius), each radius > 0; '
-         f'at most {MAX_OBSTACLES} spheres.'),
+         f'at most {MAX_OBSTACLES} spheres; every value within +-{MAX_DISTANCE:g}.'),
     Spec('collision_mode', str, 'push_out', 'Collision response.', choices=COLLISION_MODES),
     Spec('collision_detection', str, 'discrete', 'Collision test: after the step, or swept '
          'along the segment.', choices=COLLISION_DETECTIONS),
@@ -117,9 +127,9 @@ SPECS: Tuple[Spec, ...] = (
     Spec('burst_count', int, 2000, '~/burst respawns this many of the oldest particles (at '
          'most particle_count when it fires).', lo=1, hi=MAX_PARTICLES),
     Spec('burst_position', 'double[]', [0.0, 0.0, 3.0], 'Where ~/burst respawns them (x, y, '
-         'z), within far_distance of scene_center when it fires.', length=3, units='m'),
+         'z), within far_distance of scene_center when it fires.', length=3, **POSITION),
     Spec('burst_velocity', 'double[]', [0.0, 0.0, 3.0], 'Mean velocity of the burst particles '
-         '(x, y, z).', length=3, units='m/s'),
+         '(x, y, z).', length=3, **VELOCITY),
     Spec('burst_spread', float, 1.5, 'Standard deviation of the burst velocity, per axis.',
          lo=0.0, hi=1e4, units='m/s'),
 )

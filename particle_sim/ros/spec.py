@@ -12,6 +12,9 @@ from typing import Any, Callable, Optional, Sequence
 from particle_sim.wire.reports import shorten
 
 NUMBER_ARRAYS = ('double[]', 'integer[]')
+# [characters] of any string parameter (and of each element of a string array): PATH_MAX, the
+# longest path the kernel takes; no frame, name, colour or path needs more.
+MAX_STRING = 4096
 
 
 @dataclass(frozen=True)
@@ -27,8 +30,8 @@ class Spec:
     ends every range refusal. ``name_kind`` (``topic`` or ``node_path``) makes each string a
     ROS name of that kind, judged by rclpy's validators in :mod:`particle_sim.ros.params`.
     A string (and every element of a string array) must not be empty unless ``allow_empty``:
-    no frame, folder, file or name is ''. A refused value is quoted cut short (it may come
-    from another host).
+    no frame, folder, file or name is ''; nor longer than :data:`MAX_STRING` characters. A
+    refused value is quoted cut short (it may come from another host).
     """
 
     name: str
@@ -84,6 +87,10 @@ class Spec:
             if not self.allow_empty and any(v == '' for v in strings):
                 return f'{name} must not be empty' if self.kind is str else \
                     f'{name} must not hold an empty string'
+            longest = max((len(v) for v in strings), default=0)
+            if longest > MAX_STRING:
+                return (f'{name} must be at most {MAX_STRING} characters (PATH_MAX), got '
+                        f'{longest}')
             if self.kind is str and self.choices and value not in self.choices:
                 return f"{name} must be one of {', '.join(self.choices)}, got '{shorten(value)}'"
         return None

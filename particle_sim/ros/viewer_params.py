@@ -4,9 +4,30 @@ The panel offers the choices written here (``render_mode``, through
 :func:`~particle_sim.ros.spec.choices`).
 """
 
-from typing import Tuple
+from typing import Optional, Tuple
 
 from particle_sim.ros.spec import Spec
+from particle_sim.viewer.render.colors import parse_color
+from particle_sim.wire.reports import shorten
+
+
+def check_background(text: str) -> Optional[str]:
+    """A colour :func:`~particle_sim.viewer.render.colors.parse_color` reads; a reason or None
+    (the value quoted cut short)."""
+    try:
+        parse_color(text)
+    except ValueError as e:
+        return f'background: {str(e).replace(text, shorten(text, 40))}'
+    return None
+
+
+def check_max_fps(fps: float) -> Optional[str]:
+    """0 (uncapped) or at least 1 Hz."""
+    if 0 < fps < 1:
+        return (f'max_fps must be 0 (uncapped) or at least 1, got {fps}: the window reads the '
+                'mouse and keys once a frame')
+    return None
+
 
 S = Spec
 SPECS: Tuple[Spec, ...] = (
@@ -22,7 +43,8 @@ SPECS: Tuple[Spec, ...] = (
     S('blending', bool, True, 'Blend particles (alpha for lines, additive for billboards).'),
     S('point_size', float, 5.0, 'Billboard diameter at the orbit distance (perspective '
       'scaled).', lo=1.0, hi=64.0, units='px'),
-    S('background', str, '#0b0f17', "Background colour, '#rrggbb' or 'r,g,b'."),
+    S('background', str, '#0b0f17', "Background colour, '#rrggbb' or 'r,g,b'.",
+      rule=check_background, constraints="'#rrggbb', or 'r,g,b' in 0-1 or 0-255."),
     S('show_grid', bool, True, 'Draw the ground grid on z = 0.'),
     S('fixed_frame', str, 'map', 'The one frame markers are drawn in; others are skipped.',
       read_only=True),
@@ -36,8 +58,8 @@ SPECS: Tuple[Spec, ...] = (
     S('duration', float, 0.0, 'Quit after this many seconds; 0 runs until stopped.', lo=0.0,
       hi=1e9, units='s'),
     S('max_fps', float, 60.0, 'Window frame-rate cap, 0 or 1..1000; 0 draws as fast as '
-      'possible.', lo=0.0,
-      hi=1000.0, units='Hz'),
+      'possible.', lo=0.0, hi=1000.0, units='Hz', rule=check_max_fps,
+      constraints='0 (uncapped), or 1 to 1000.'),
     S('record_window', bool, False, 'Also write the window (with its panel) to output_dir '
       'every frame_interval.'),
     S('show_panel', bool, True, 'Show the controls panel in the window.'),

@@ -6,6 +6,8 @@ driven through its parameter services:
 - ``particle_count`` is judged against the memory it needs: under a lowered address-space limit
   (``RLIMIT_AS`` in the child) 10M particles are refused with the bytes they would take, at
   start-up (one line, status 2) and on set, while counts that fit are taken and published;
+- values that cannot work: more than 256 spheres, coordinates beyond 1e9 m, velocities beyond
+  the speed clip, a 1 MB ``frame_id``: refused on set with the reason, nothing changes;
 - setpoints: inf, 1e308, points beyond the scene bound, masses <= 0, NaN or too big, an
   ejection faster than the speed clip, truncated and garbage bytes are each refused, counted
   per topic in ``/diagnostics`` and warned about with the count; a 1 MB ``frame_id`` is logged
@@ -172,11 +174,15 @@ def test_every_refused_setpoint_is_counted_per_topic_and_warned_with_the_count(r
     assert len(reborn) and np.allclose(reborn, [1.0, 2.0, 0.5]), reborn[:3]
 
 
-def test_more_spheres_than_the_cap_are_refused(ros):
+def test_values_that_cannot_work_are_refused_with_their_reason_and_stepping_goes_on(ros):
+    """Through the parameter services, as ``ros2 param set`` sends them: more spheres than the
+    cap, coordinates and velocities past their bounds, a 1 MB frame id; then at start-up."""
     from particle_sim.ros.simulator_params import MAX_OBSTACLES
 
     proc = sim(ros, 'particle_count:=100')
     client = NodeClient(ros, 'simulator', proc)
+    frames = Frames(ros)
+    frames.wait(2, timeout=30)
 
     def spheres(n):  # [x, y, z, radius] per sphere, on a 10 x 10 grid at z = 1
         return [float(x) for i in range(n) for x in (i % 10, i // 10 % 10, 1.0, 0.1)]
@@ -184,8 +190,23 @@ def test_more_spheres_than_the_cap_are_refused(ros):
     res = client.set('obstacles', spheres(MAX_OBSTACLES + 1))
     assert not res.successful and f'{MAX_OBSTACLES + 1} spheres, more than the ' \
         f'{MAX_OBSTACLES}' in res.reason, res.reason
+    refused = {'emitter_position': ([0.0, 1e300, 0.0], 'within 1e+09 m of the origin'),
+               'attractor_position': ([2e9, 0.0, 0.0], 'within 1e+09 m of the origin'),
+               'obstacles': ([0.0, 0.0, 1.0, 1e12], 'within 1e+09 m of the origin'),
+               'wind': ([0.0, 0.0, 1e300], 'speed clip'),
+               'ejection_velocity': ([5e8, 0.0, 0.0], 'speed clip'),
+               'frame_id': ('f' * 1_000_000, 'at most 4096 characters (PATH_MAX), got 1000000')}
+    for name, (value, why) in refused.items():
+        before = client.get(name)
+        res = client.set(name, value)
+        assert not res.successful and why in res.reason, (name, res.reason[:300])
+        assert len(res.reason) < 400 and client.get(name) == before, name
     client.set_ok('obstacles', spheres(MAX_OBSTACLES))
     assert len(client.get('obstacles')) == 4 * MAX_OBSTACLES
+    (pts,) = frames.wait(1)
+    assert len(pts) == 100 and np.isfinite(pts).all()
+    assert proc.poll() is None
+
     res = subprocess.run([f'{BIN}/simulator', '--ros-args', '-p',
                           f'obstacles:={spheres(300)}'], env=ros.env(),
                          capture_output=True, text=True, timeout=60)

@@ -9,7 +9,8 @@ from particle_sim.ros.simulator_params import SPECS as SIMULATOR_SPECS
 from particle_sim.ros.spec import Spec, choices
 from particle_sim.ros.viewer_params import SPECS as VIEWER_SPECS
 
-SPECS = [Spec('k', float, 1.0, 'A gain.', lo=0.0, hi=10.0),
+SPECS = [Spec('k', float, 1.0, 'A gain.', lo=0.0, hi=10.0,
+              rule=lambda k: 'k of 3 is odd' if k == 3.0 else None),
          Spec('lo', int, 1, 'Lower bound.', lo=0, hi=100),
          Spec('hi', int, 5, 'Upper bound.', lo=0, hi=100)]
 
@@ -36,10 +37,6 @@ class FakeNode:
         self.errors.append(text)
 
 
-def ordered(v):
-    return None if v['lo'] <= v['hi'] else 'lo must be <= hi'
-
-
 @pytest.fixture
 def node():
     n = FakeNode()
@@ -50,7 +47,7 @@ def node():
         n.judged.append((dict(candidate), dict(changed)))
         return 'k of 7 is unlucky' if candidate['k'] == 7.0 else None
 
-    n.cb = params.install(n, SPECS, n.values, ordered, validate,
+    n.cb = params.install(n, SPECS, n.values, validate,
                           lambda values, changed: n.applied.append((dict(values), changed)))
     return n
 
@@ -66,12 +63,13 @@ def test_on_set_judges_the_whole_batch_and_changes_nothing(node):
     assert node.judged == [({'k': 2.0, 'lo': 1, 'hi': 5}, {'k': 2.0})]
     assert node.values == {'k': 1.0, 'lo': 1, 'hi': 5} and not node.applied
     for batch, why in (([Parameter('k', value=11.0)], 'k must be <= 10'),
-                       ([Parameter('lo', value=9)], 'lo must be <= hi'),
-                       ([Parameter('k', value=7.0)], 'unlucky')):
+                       ([Parameter('k', value=3.0)], 'k of 3 is odd'),
+                       ([Parameter('lo', value=9), Parameter('k', value=7.0)], 'unlucky')):
         result = node.cb.on_set(batch)
         assert not result.successful and why in result.reason
-    # an atomic set is judged as one: each value alone would break the rule
+    # validate sees the whole batch merged into the current values
     assert node.cb.on_set([Parameter('lo', value=9), Parameter('hi', value=20)]).successful
+    assert node.judged[-1] == ({'k': 1.0, 'lo': 9, 'hi': 20}, {'lo': 9, 'hi': 20})
     assert node.values == {'k': 1.0, 'lo': 1, 'hi': 5} and not node.applied
 
 
@@ -96,8 +94,8 @@ def test_a_failing_apply_is_logged_not_raised():
 
 
 def test_bad_start_up_values_raise_with_the_reason():
-    with pytest.raises(ValueError, match='bad parameter at start-up: lo must be <= hi'):
-        params.install(FakeNode(), SPECS, {'k': 1.0, 'lo': 9, 'hi': 5}, ordered)
+    with pytest.raises(ValueError, match='bad parameter at start-up: k of 3 is odd'):
+        params.install(FakeNode(), SPECS, {'k': 3.0, 'lo': 9, 'hi': 5})
 
 
 def test_choices_come_from_the_specs():
@@ -169,7 +167,9 @@ def test_descriptors_show_type_range_and_array_rules():
     lt = params.descriptor(by_name['lifetime_range'])
     assert lt.type == T.INTEGER_ARRAY.value and 'min <= max' in lt.additional_constraints
     w = params.descriptor(by_name['wind'])
-    assert w.additional_constraints == 'Exactly 3 values, each finite.'
+    assert w.additional_constraints == ('Exactly 3 values, each in [-1e+08, 1e+08], each '
+                                        'finite. 1e+08 m/s per axis is the speed clip of the '
+                                        'physics')
 
 
 def test_no_string_parameter_takes_an_empty_string_unless_it_means_something():
@@ -201,5 +201,19 @@ def test_a_refused_choice_quotes_the_value_cut_short():
     from particle_sim.ros.simulator_params import SPECS
 
     spec = next(s for s in SPECS if s.name == 'color_mode')
-    reason = spec.check('x' * 100_000)
-    assert len(reason) < 300 and '(100000 characters)' in reason
+    reason = spec.check('x' * 4000)
+    assert len(reason) < 300 and '(4000 characters)' in reason
+
+
+def test_no_string_parameter_is_longer_than_path_max():
+    """A 1 MB frame id or path from another host is refused by its length alone."""
+    from particle_sim.ros.simulator_params import SPECS as SIMULATOR
+    from particle_sim.ros.spec import MAX_STRING
+    from particle_sim.ros.viewer_params import SPECS as VIEWER
+
+    by_name = {s.name: s for s in (*SIMULATOR, *VIEWER)}
+    assert by_name['frame_id'].check('f' * MAX_STRING) is None
+    assert by_name['frame_id'].check('f' * 1_000_000) == (
+        'frame_id must be at most 4096 characters (PATH_MAX), got 1000000')
+    assert 'at most 4096 characters' in by_name['output_dir'].check('d' * 5000)
+    assert 'at most 4096' in by_name['segment_topics'].check(['a', 't' * 5000])

@@ -53,6 +53,22 @@ def test_no_rule_spans_two_parameters_and_the_one_value_rules_name_the_problem()
         'every particle a test per step)')
 
 
+def test_every_coordinate_and_velocity_is_bounded_by_itself():
+    for name in ('emitter_position', 'attractor_position', 'scene_center', 'burst_position'):
+        spec = BY_NAME[name]
+        assert spec.check([1e9, -1e9, 0.0]) is None, name
+        reason = spec.check([0.0, 1e300, 0.0])
+        assert reason.startswith(f'{name} must be <= 1000000000.0, got 1e+300: coordinates '
+                                 'are within 1e+09 m of the origin'), reason
+    for name in ('wind', 'ejection_velocity', 'burst_velocity'):
+        spec = BY_NAME[name]
+        assert spec.check([1e8, 0.0, -1e8]) is None, name
+        assert 'speed clip' in spec.check([0.0, 0.0, -2e8]), name
+    o = BY_NAME['obstacles']
+    assert 'within 1e+09 m' in o.check([1e10, 0.0, 1.0, 0.5])
+    assert 'within 1e+09 m' in o.check([0.0, 0.0, 1.0, 1e10])
+
+
 def test_scene_markers_draw_what_the_parameters_say():
     ms = scene_markers([1, 2, 3], [4, 5, 6], [[0, 0, 1], [2, 2, 2]], [0.5, 0.25],
                        [0.0, 1.0, 0.0], 0.2, 'world', (3, 4), scene_center=(1, 1, 0))
