@@ -92,21 +92,26 @@ class Stepper:
             failing=self.failures.failing(), requested=self.inputs.live['particle_count'])
 
     def _sync(self) -> bool:
-        """Apply the latest parameters and setpoints; returns whether the scene changed."""
+        """Apply the latest parameters and setpoints and bring the pool to ``particle_count``;
+        returns whether the scene changed.
+
+        A resize that fails (MemoryError) keeps the particles there are and is tried again
+        every step until it works or the count is set to what the pool holds.
+        """
         taken = self.inputs.take()
-        if taken is None:
-            return False
-        self.system.params, scene = taken
+        scene = False
+        if taken is not None:
+            self.system.params, scene = taken
         n = self.inputs.live['particle_count']
+        kind = 'resizing the particle pool'
         if n != self.system.count:
-            kind = 'resizing the particle pool'
             try:
                 self.system.resize(n)
-            except MemoryError as e:  # keep the particles there are; try again on a new count
+            except MemoryError as e:
                 self.failures.failed(kind, f'{n} particles: {e!r}; stepping on with '
                                      f'{self.system.count}')
-            else:
-                self.failures.ok(kind)
+                return scene
+        self.failures.ok(kind)  # the pool holds what is asked (again)
         return scene
 
     def step_once(self, request: Optional[Request] = None, hold: bool = False) -> None:

@@ -14,6 +14,7 @@ driven through its parameter services:
   cut short.
 """
 
+import os
 import resource
 import struct
 import subprocess
@@ -25,7 +26,7 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy
 from std_msgs.msg import Float64
 from visualization_msgs.msg import MarkerArray
 
-from conftest import BIN
+from conftest import BIN, FIXTURES
 from fixtures.node_client import NodeClient
 from particle_sim.simulation import memory
 from particle_sim.wire.markers import decode_marker_array
@@ -111,6 +112,35 @@ def test_particle_count_is_checked_against_the_memory_it_needs(ros):
     ros.spin_until(lambda: len(frames.wait(1)[0]) == 2000, 30, 'frames of 2000 again')
     _, values = client.latest()
     assert values['failures_total'] == '0', values
+    assert proc.poll() is None
+
+
+def test_a_pool_that_cannot_grow_is_reported_once_counted_and_recovered_from(ros):
+    """The issue's reproduction with the allocation failing in the particle pool: 20k, then
+    100k (the pool cannot grow past 50k: test/fixtures/no_memory), then 2k, with a subscriber.
+    The failure is logged once, counted on every step it is retried, the node steps on with
+    the particles it has, and the count set back is taken at once."""
+    env = ros.env(PYTHONPATH=os.path.join(FIXTURES, 'no_memory'), NO_MEMORY_ABOVE=50_000)
+    proc = ros.start('simulator', '--ros-args', '-p', 'backend:=numpy',
+                     '-p', 'particle_count:=20000', env=env)
+    client = NodeClient(ros, 'simulator', proc)
+    frames = Frames(ros)
+    assert len(frames.wait(2, timeout=30)[-1]) == 20_000
+    client.set_ok('particle_count', 100_000)  # it fits in memory: the check lets it through
+    ros.spin_until(lambda: 'resizing the particle pool failed' in client.log(), 10,
+                   'the failure logged')
+    assert all(len(f) == 20_000 for f in frames.wait(10, timeout=10)), 'stepping stopped'
+    status, values = client.latest()
+    assert status.level == b'\x02' and 'failing: resizing the particle pool' in status.message
+    assert values['particle_count'] == '20000'
+    assert values['particle_count_requested'] == '100000'
+    assert int(values['failures']) >= 10  # retried, and counted, on every step of the window
+    client.set_ok('particle_count', 2000)
+    ros.spin_until(lambda: len(frames.wait(1)[0]) == 2000, 10, 'frames of 2000')
+    ros.spin_until(lambda: client.latest()[0].level == b'\x00', 10, 'an OK status again')
+    log = client.log()
+    assert log.count('resizing the particle pool failed') == 1, log[-2000:]
+    assert 'resizing the particle pool works again after' in log
     assert proc.poll() is None
 
 

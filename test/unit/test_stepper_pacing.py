@@ -98,6 +98,12 @@ def test_a_resize_that_runs_out_of_memory_keeps_the_particles_and_says_so_once()
         values = dict(values)
         assert level == 'error' and 'resizing the particle pool' in message
         assert values['particle_count'] == 300 and values['particle_count_requested'] == 50_000
+        assert values['failures'] >= 5  # tried again on every step, counted, logged once
+        rig.set(particle_count=300)  # what the pool holds: nothing fails any more
+        wait_for(lambda: len(rig.errors) == 2, 5, what='the recovery line')
+        rig.stepper.report()
+        time.sleep(0.2)
+        assert rig.stepper.report().level != 'error'
         rig.set(particle_count=2000)  # a count that fits: the pool follows again
         wait_for(lambda: len(rig.since(-1)[0]) == 2000, 5, what='frames of 2000')
         assert rig.stepper.report().level != 'error'
@@ -105,4 +111,4 @@ def test_a_resize_that_runs_out_of_memory_keeps_the_particles_and_says_so_once()
         rig.close()
     # (the Rig logs info lines as errors too): one report of the failure, one of the recovery
     assert len(rig.errors) == 2 and '50000 particles' in rig.errors[0], rig.errors
-    assert rig.errors[1] == 'resizing the particle pool works again after 1 failure'
+    assert rig.errors[1].startswith('resizing the particle pool works again after '), rig.errors
