@@ -43,6 +43,12 @@ def files(tmp):
     os.mkfifo(tmp / 'fifo_mcap_bag' / 'b.mcap')
     with open(tmp / 'huge_meta_bag' / 'metadata.yaml', 'wb') as f:
         f.truncate((16 << 20) + 1)
+    # Curve files whose values or size cannot work.
+    row = '1 0 0  0 0 2  1\n'
+    (tmp / 'overflow.txt').write_text(row + '1.7e308 0 0  0 0 2  1\n' + row)
+    (tmp / 'many_sets.txt').write_text(row * 10_001)
+    (tmp / 'curves_dir').mkdir()
+    (tmp / 'a_file').write_text('not a folder')
 
 
 def table(tmp):
@@ -79,8 +85,26 @@ def table(tmp):
         ('simulator', ('--ros-args', '-p', 'particle_count:=many'), {}, ('particle_count',
                                                                         'integer')),
         ('simulator', ('--ros-args', '-p', "frame_id:=''"), {}, ('frame_id', 'empty')),
+        ('simulator', ('--ros-args', '-p', f"frame_id:={'f' * 5000}"), {},
+         ('frame_id', 'at most 4096 characters')),
+        ('simulator', ('--ros-args', '-p', 'step_rate:=1e-300'), {}, ('step_rate', '0.1',
+                                                                      'paused')),
+        ('simulator', ('--ros-args', '-p', 'emitter_position:=[0.0, 1e300, 0.0]'), {},
+         ('emitter_position', '1e+09 m')),
+        ('simulator', ('--ros-args', '-p', 'wind:=[0.0, 0.0, 1e9]'), {},
+         ('wind', 'speed clip')),
+        ('simulator', ('--ros-args', '-p', f'obstacles:={[0.0, 0.0, 1.0, 0.1] * 300}'), {},
+         ('obstacles', '300 spheres', '256')),
         ('curve_animator', ('--ros-args', '-p', 'rate:=1e-12'), {}, ('rate', '0.1', 'paused')),
         ('curve_animator', ('--ros-args', '-p', 'rate:=5000.0'), {}, ('rate', '1000')),
+        ('curve_animator', ('--ros-args', '-p', 'rate:=5e-324'), {}, ('rate', '0.1')),
+        ('curve_animator', ('--ros-args', '-p', "frame_id:=''"), {}, ('frame_id', 'empty')),
+        ('curve_animator', ('--ros-args', '-p', f'curve_file:={d}/overflow.txt'), {},
+         ('overflow.txt:2', 'emitter.x is 1.7e308', '1e+09')),
+        ('curve_animator', ('--ros-args', '-p', f'curve_file:={d}/many_sets.txt'), {},
+         ('many_sets.txt:10001', 'more than 10000 sets')),
+        ('curve_animator', ('--ros-args', '-p', f'curve_file:={d}/curves_dir'), {},
+         ('curves_dir', 'not a regular file: a directory')),
         ('curve_animator', ('--ros-args', '-p', 'curve_file:=/no/such.txt'), {},
          ('/no/such.txt',)),
         ('curve_animator', ('--ros-args', '-r', '__node:=a-b'), {}, ('a-b', 'node name')),
@@ -95,6 +119,10 @@ def table(tmp):
         ('viewer', ('--ros-args', *VIEWER, '-p', 'background:=purple'), {}, ('background',)),
         ('viewer', ('--ros-args', *VIEWER, '-p', "fixed_frame:=''"), {},
          ('fixed_frame', 'empty')),
+        ('viewer', ('--ros-args', *VIEWER, '-p', f'output_dir:={d}/a_file/frames'), {},
+         ('output_dir', 'a_file', 'not a directory')),
+        ('viewer', ('--ros-args', *VIEWER, '-p', 'max_fps:=0.5'), {}, ('max_fps', 'at least 1')),
+        ('viewer', ('--ros-args', *VIEWER, '-p', 'width:=100000'), {}, ('width', '8192')),
         ('curve_animator', ('--ros-args', '-p', f'curve_file:={d}/fifo.yaml'), {},
          ('fifo.yaml', 'not a regular file: a FIFO')),
         ('viewer', ('--ros-args', '--params-file', f'{d}/a_dir'), {}, ('a_dir', 'directory')),
@@ -105,12 +133,15 @@ def table(tmp):
         ('recorder', ('--ros-args', '-p', f'output:={d}/bag_out'), {}, ('bag_out', 'exists')),
         ('recorder', ('--ros-args', '-p', 'storage:=zip', '-p', f'output:={d}/o3'), {},
          ('storage',)),
+        ('recorder', ('--ros-args', '-p', 'flush_period:=0.0', '-p', f'output:={d}/o4'), {},
+         ('flush_period', '0.01')),
         ('player', (f'{d}/nothing_here',), {}, ('nothing_here',)),
         ('player', (), {}, ('no bag',)),
         ('player', ('--skip-corrupt',), {}, ('no bag',)),  # its own flag is not refused
         ('player', ('a', 'b'), {}, ("'b'",)),
         ('player', (f'{d}/x', '--ros-args', '-p', "topics:=['1x']"), {}, ('topics', '1x')),
         ('player', ('--ros-args', '--bogus'), {}, ('--bogus',)),
+        ('player', (f'{d}/x', '--ros-args', '-p', 'rate:=0.0'), {}, ('rate', '0.01')),
         ('player', (f'{d}/fifo_meta_bag',), {}, ('metadata.yaml', 'not a regular file: a FIFO')),
         ('player', (f'{d}/fifo_mcap_bag',), {}, ('b.mcap', 'not a regular file: a FIFO')),
         ('player', (f'{d}/huge_meta_bag',), {}, ('metadata.yaml', 'over the 16 MiB limit')),
@@ -119,6 +150,8 @@ def table(tmp):
         ('demo', ('--shards', '0'), {}, ('--shards',)),
         ('demo', ('--params', f'{d}/a_dir'), {}, ('a_dir', 'directory')),
         ('demo', ('--particle-count', 'lots'), {}, ('--particle-count', 'lots')),
+        ('demo', ('--discovery-range', 'planet'), {}, ('--discovery-range', 'PLANET')),
+        ('demo', (), {'ROS_AUTOMATIC_DISCOVERY_RANGE': 'mars'}, ('mars',)),
         # a node the demo starts refuses its parameters: the demo says so in one line
         ('demo', ('--params', f'{d}/demo.yaml', '--out', f'{d}/demo_out', '--duration', '1'),
          {}, ('simulator', 'restitution')),
