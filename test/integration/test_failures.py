@@ -6,12 +6,14 @@
 - late (restarted) subscribers get ``scene/markers`` and ``curve/markers`` at once, both a plain
   rclpy process started twice and a viewer, whose first frames show the scene;
 - a 10 kHz emitter setpoint storm leaves the simulator's step rate within 10 %;
-- malformed bytes on ``particles/segments`` are rejected with a throttled warning, and the
-  viewer keeps drawing good frames.
+- malformed bytes on ``particles/segments`` are rejected with a throttled warning that states
+  the count, counted per topic in the viewer's ``/diagnostics``, and the viewer keeps drawing
+  good frames.
 """
 
 import json
 import os
+import re
 import signal
 import statistics
 import subprocess
@@ -25,6 +27,7 @@ from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from visualization_msgs.msg import MarkerArray
 
 from conftest import FIXTURES, REPO
+from fixtures.node_client import NodeClient
 from fixtures.viewer_probe import changed_pixels, has_no_data_caption, load, pngs
 from particle_sim.wire.markers import decode_marker_array
 
@@ -227,6 +230,7 @@ def test_setpoint_storm_does_not_stall_the_simulator(ros):
 def test_viewer_rejects_malformed_segments_and_keeps_drawing(ros, tmp_path):
     start_sim(ros)
     viewer = start_viewer(ros, str(tmp_path))
+    client = NodeClient(ros, 'viewer', viewer)
     frames = Frames(ros, str(tmp_path))
     frames.wait(live, 1, 'live viewer frames', timeout=30)
     good = []
@@ -251,7 +255,26 @@ def test_viewer_rejects_malformed_segments_and_keeps_drawing(ros, tmp_path):
     warnings = [ln for ln in log_of(viewer).splitlines() if 'rejected a malformed' in ln]
     assert warnings, log_of(viewer)
     assert len(warnings) <= 2, f'{len(warnings)} warnings for {sent} bad messages: unthrottled'
+    assert '[1 rejected on particles/segments since start' in warnings[0], warnings[0]
     assert sent > 100
+    # Every one the viewer judged is counted per topic in its /diagnostics (the newest bytes
+    # win while the render loop is busy, so it judges fewer than were sent), and the next
+    # warning, after the throttle, carries the count.
+    _, values = client.latest()
+    judged = int(values['rejected_frames[particles/segments]'])
+    assert 2 <= judged <= sent and int(values['rejected_frames']) == judged, values
+    ros.spin_for(5.2)
+
+    def counts_in_warnings():
+        return [int(n) for n in re.findall(r'\[(\d+) rejected on particles/segments since start',
+                                           log_of(viewer))]
+
+    end = time.monotonic() + 10
+    while time.monotonic() < end and len(counts_in_warnings()) < 2:
+        rogue.publish(bad[0])  # a simulator frame may supersede one before it is judged
+        ros.spin_for(0.05)
+    assert len(counts_in_warnings()) >= 2 and counts_in_warnings()[1] > judged, \
+        (judged, counts_in_warnings())
     # Good frames are still drawn afterwards.
     a, b = frames.wait(live, 2, 'live frames after the rogue messages')
     assert changed_pixels(a, b) > 20
