@@ -16,6 +16,8 @@ queue is drained and the bag is closed. A topic is subscribed once a publisher a
 QoS matching the offered ones, which are stored in the bag with the type hash.
 
 Diagnostics on ``/diagnostics`` (1 Hz): messages and MB written, queue depth, lag, drops.
+``max_queue_mb`` must fit in the memory the process may still take (simulation/memory.py), at
+start-up and on set. Names and types other hosts announce are logged cut short.
 ``recorder --recover`` imports rclpy but never starts it, so it works without DDS.
 """
 
@@ -33,10 +35,21 @@ from particle_sim.ros import params
 from particle_sim.ros.diagnostics import Diagnostics
 from particle_sim.ros.node_main import StartupError, run
 from particle_sim.ros.recorder_params import SPECS
+from particle_sim.simulation import memory
 from particle_sim.transport.topics import expected_type
 from particle_sim.wire.reports import shorten
 
 INCOMPLETE = 3  # exit status: some topic could not be recorded (docs/bag.md)
+
+
+def queue_problem(max_queue_mb, held=0):
+    """Why a write queue of ``max_queue_mb`` MB does not fit in the memory this process may
+    still take (``held`` bytes of it queued already), or None: a queue the machine cannot hold
+    would end in the kernel's OOM killer instead of counted drops."""
+    need = int(max_queue_mb * 1e6)
+    return memory.room_problem(
+        f'max_queue_mb {max_queue_mb:g} would let the write queue hold {need} bytes, so the '
+        'recorder would run out of memory before it drops messages', need, held)
 
 
 def default_output():
@@ -49,8 +62,12 @@ class Recorder(Node):
     def __init__(self):
         super().__init__('recorder')
         self.values = params.declare(self, SPECS)
-        params.install(self, SPECS, self.values, apply=self._apply)
+        self.queue = None
+        params.install(self, SPECS, self.values, validate=self._validate, apply=self._apply)
         v = self.values
+        problem = queue_problem(v['max_queue_mb'])
+        if problem:
+            raise StartupError(problem)
         if not v['topics']:
             raise StartupError('topics is empty: nothing to record')
         self.wanted = {self.resolve_topic_name(t): t for t in v['topics']}
@@ -85,6 +102,13 @@ class Recorder(Node):
         self.get_logger().info(f"recording {', '.join(self.wanted)} to {out} "
                                f"({v['storage']}, compression {v['compression']})")
         self._discover()
+
+    def _validate(self, candidate, changed):
+        """On set: a larger write queue must fit in memory (what it holds now counts as had)."""
+        if 'max_queue_mb' not in changed:
+            return None
+        held = self.queue.backlog_bytes if self.queue is not None else 0
+        return queue_problem(changed['max_queue_mb'], held)
 
     def _apply(self, values, changed):
         """Post set: the writer thread reads these at its next message."""
@@ -142,11 +166,11 @@ class Recorder(Node):
                 try:
                     split_type_name(kinds[0])
                 except TypeRefused as e:
-                    self._refuse(topic, shorten(e, 300))
+                    self._refuse(topic, str(e))
                     continue
                 self.expected[topic] = (kinds[0], 'its first publisher')
-                self.get_logger().info(f'{topic}: recording type {kinds[0]}, taken from its '
-                                       'first publisher (set topic_types to choose)')
+                self.get_logger().info(f'{topic}: recording type {shorten(kinds[0])}, taken '
+                                       'from its first publisher (set topic_types to choose)')
             msgtype, origin = self.expected[topic]
             good = []
             for i in infos:
@@ -173,6 +197,7 @@ class Recorder(Node):
                     self._subscribe(topic, msgtype, good)
 
     def _refuse(self, topic, why):
+        why = shorten(why, 300)  # it may quote a type name another host announced
         self.refused[topic] = why
         self.get_logger().error(f'cannot record {topic}: {why}')
 
@@ -195,7 +220,7 @@ class Recorder(Node):
             put(_topic, recv, info.get('source_timestamp') or recv, data)
 
         self.subs[topic] = self.create_subscription(cls, topic, on_message, qos, raw=True)
-        self.get_logger().info(f'recording {topic} [{msgtype}] '
+        self.get_logger().info(f'recording {topic} [{shorten(msgtype)}] '
                                f'({bag_ros.describe_qos(qos)})')
 
     def _report(self):

@@ -101,6 +101,16 @@ def headroom(available: Callable[[], Optional[int]] = _meminfo_available,
     return min(rooms) if rooms else (math.inf, 'no limit')
 
 
+def room_problem(what: str, need: float, held: float = 0,
+                 room: Optional[Tuple[float, str]] = None) -> Optional[str]:
+    """Why ``need`` more bytes (beyond ``held``, what the process holds of them already) do
+    not fit in the headroom, or None; the reason starts with ``what`` and gives the bytes."""
+    free, limit = room if room is not None else headroom()
+    if need - held <= free:
+        return None
+    return f'{what}, more than the {int(max(free, 0))} bytes {limit} leaves'
+
+
 def count_problem(n: int, current: int = 0, room: Optional[Tuple[float, str]] = None,
                   frame_bytes: Mapping[str, int] = FRAME_BYTES) -> Optional[str]:
     """Why ``n`` particles do not fit (the bytes they need and the room), or None.
@@ -110,10 +120,7 @@ def count_problem(n: int, current: int = 0, room: Optional[Tuple[float, str]] = 
     if n <= current:
         return None
     need = bytes_needed(n, frame_bytes)
-    free, what = room if room is not None else headroom()
-    if need <= free:
-        return None
     per = need // max(n, 1)
-    return (f'particle_count {n} needs {need} bytes ({per} B per particle: state, '
-            f'temporaries and {FRAMES_IN_FLIGHT} frames per particle topic), more than the '
-            f'{int(max(free, 0))} bytes {what} leaves')
+    return room_problem(f'particle_count {n} needs {need} bytes ({per} B per particle: state, '
+                        f'temporaries and {FRAMES_IN_FLIGHT} frames per particle topic)', need,
+                        room=room)
