@@ -180,7 +180,7 @@ def problems(o: Options, spell: Callable[[str, Any], str] = launch_spelling) -> 
     if o.curve_file:
         where = config_path('curves')
         path = curve_file.resolve(o.curve_file, where)
-        if not os.path.isfile(path):
+        if not os.path.exists(path):  # a FIFO or a folder is named by load() below
             names = sorted(os.listdir(where)) if os.path.isdir(where) else []
             out.append(f'{spell("curve_file", o.curve_file)}: no such file (installed '
                        f'curves: {", ".join(names) or "none"})')

@@ -151,6 +151,7 @@ def table(tmp):
         ('demo', ('--params', f'{d}/a_dir'), {}, ('a_dir', 'directory')),
         ('demo', ('--particle-count', 'lots'), {}, ('--particle-count', 'lots')),
         ('demo', ('--discovery-range', 'planet'), {}, ('--discovery-range', 'PLANET')),
+        ('demo', ('--curve-file', f'{d}/fifo.yaml'), {}, ('--curve-file', 'a FIFO')),
         ('demo', (), {'ROS_AUTOMATIC_DISCOVERY_RANGE': 'mars'}, ('mars',)),
         # a node the demo starts refuses its parameters: the demo says so in one line
         ('demo', ('--params', f'{d}/demo.yaml', '--out', f'{d}/demo_out', '--duration', '1'),
