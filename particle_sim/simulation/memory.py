@@ -42,26 +42,24 @@ def bytes_needed(n: int, frame_bytes: Mapping[str, int] = FRAME_BYTES) -> int:
     return int(n) * per
 
 
-def _meminfo_available(path: str = '/proc/meminfo') -> Optional[int]:
+def _kib_field(path: str, key: str) -> Optional[int]:
+    """The ``key: <n> kB`` line of a /proc file, in bytes, or None."""
     try:
         with open(path) as f:
             for line in f:
-                if line.startswith('MemAvailable:'):
+                if line.startswith(key + ':'):
                     return int(line.split()[1]) * 1024
     except (OSError, ValueError):
         pass
     return None
 
 
+def _meminfo_available(path: str = '/proc/meminfo') -> Optional[int]:
+    return _kib_field(path, 'MemAvailable')
+
+
 def _vm_size(path: str = '/proc/self/status') -> int:
-    try:
-        with open(path) as f:
-            for line in f:
-                if line.startswith('VmSize:'):
-                    return int(line.split()[1]) * 1024
-    except (OSError, ValueError):
-        pass
-    return 0
+    return _kib_field(path, 'VmSize') or 0
 
 
 def _cgroup_room(root: str = '/sys/fs/cgroup') -> Optional[int]:

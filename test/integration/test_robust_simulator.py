@@ -16,7 +16,6 @@ driven through its parameter services:
 
 import os
 import resource
-import struct
 import subprocess
 import time
 
@@ -28,6 +27,7 @@ from visualization_msgs.msg import MarkerArray
 
 from conftest import BIN, FIXTURES
 from fixtures.node_client import NodeClient
+from fixtures.setpoint_bytes import point_bytes
 from particle_sim.simulation import memory
 from particle_sim.wire.markers import decode_marker_array
 
@@ -142,14 +142,6 @@ def test_a_pool_that_cannot_grow_is_reported_once_counted_and_recovered_from(ros
     assert log.count('resizing the particle pool failed') == 1, log[-2000:]
     assert 'resizing the particle pool works again after' in log
     assert proc.poll() is None
-
-
-def point_bytes(x, y, z, frame_id='map'):
-    """PointStamped CDR: header (stamp, frame_id), then the point, 8-aligned."""
-    name = frame_id.encode() + b'\0'
-    body = struct.pack('<iI', 0, 0) + struct.pack('<I', len(name)) + name
-    body += b'\0' * (-len(body) % 8)
-    return b'\x00\x01\x00\x00' + body + struct.pack('<3d', x, y, z)
 
 
 def test_every_refused_setpoint_is_counted_per_topic_and_warned_with_the_count(ros):

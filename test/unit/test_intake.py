@@ -1,24 +1,13 @@
 """The setpoint rule: finite, within the scene bound, mass in (0, 1e6]; refusals counted."""
 
-import struct
-
 import numpy as np
 import pytest
 
+from fixtures.setpoint_bytes import mass_bytes as mass
+from fixtures.setpoint_bytes import point_bytes as point
 from particle_sim.ros.simulator_params import SPECS
 from particle_sim.simulation.inputs import Inputs
 from particle_sim.simulation.intake import Intake
-
-
-def point(x, y, z, frame_id='map'):
-    name = frame_id.encode() + b'\0'
-    body = struct.pack('<iI', 0, 0) + struct.pack('<I', len(name)) + name
-    body += b'\0' * (-len(body) % 8)
-    return b'\x00\x01\x00\x00' + body + struct.pack('<3d', x, y, z)
-
-
-def mass(m):
-    return b'\x00\x01\x00\x00' + struct.pack('<d', m)
 
 
 @pytest.fixture
