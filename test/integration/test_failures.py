@@ -269,10 +269,12 @@ def test_viewer_rejects_malformed_segments_and_keeps_drawing(ros, tmp_path):
         return [int(n) for n in re.findall(r'\[(\d+) rejected on particles/segments since start',
                                            log_of(viewer))]
 
-    end = time.monotonic() + 10
+    end = time.monotonic() + 15
     while time.monotonic() < end and len(counts_in_warnings()) < 2:
-        rogue.publish(bad[0])  # a simulator frame may supersede one before it is judged
-        ros.spin_for(0.05)
+        # Faster than the simulator's 30 Hz, as above: its frames supersede bytes not judged.
+        for _ in range(10):
+            rogue.publish(bad[0])
+            ros.spin_for(0.01)
     assert len(counts_in_warnings()) >= 2 and counts_in_warnings()[1] > judged, \
         (judged, counts_in_warnings())
     # Good frames are still drawn afterwards.
