@@ -17,7 +17,9 @@ QoS matching the offered ones, which are stored in the bag with the type hash.
 
 Diagnostics on ``/diagnostics`` (1 Hz): messages and MB written, queue depth, lag, drops.
 ``max_queue_mb`` must fit in the memory the process may still take (simulation/memory.py), at
-start-up and on set. Names and types other hosts announce are logged cut short.
+start-up and on set; the default shrinks to half of that room on a machine where it does not
+fit (logged), a value the user gave is refused. Names and types other hosts announce are
+logged cut short.
 ``recorder --recover`` imports rclpy but never starts it, so it works without DDS.
 """
 
@@ -26,6 +28,7 @@ import sys
 import time
 
 from rclpy.node import Node
+from rclpy.parameter import Parameter
 
 from particle_sim.bag import ros as bag_ros
 from particle_sim.bag.mcap import BagWriter
@@ -40,6 +43,7 @@ from particle_sim.transport.topics import expected_type
 from particle_sim.wire.reports import shorten
 
 INCOMPLETE = 3  # exit status: some topic could not be recorded (docs/bag.md)
+DEFAULT_QUEUE_MB = next(s.default for s in SPECS if s.name == 'max_queue_mb')
 
 
 def queue_problem(max_queue_mb, held=0):
@@ -50,6 +54,19 @@ def queue_problem(max_queue_mb, held=0):
     return memory.room_problem(
         f'max_queue_mb {max_queue_mb:g} would let the write queue hold {need} bytes, so the '
         'recorder would run out of memory before it drops messages', need, held)
+
+
+def fitting_queue_mb(requested, default, room=None):
+    """(queue bound in MB, note or None): ``requested`` itself, except that the default shrinks
+    to half the room left (:func:`memory.headroom`) where it does not fit, so the recorder
+    starts with its defaults on a small machine. A value the user chose is kept (and refused
+    if it does not fit)."""
+    if requested != default or not queue_problem(requested):
+        return requested, None
+    free, limit = room if room is not None else memory.headroom()
+    mb = max(1.0, float(int(free / 2e6)))
+    return mb, (f'max_queue_mb: the default {default:g} MB does not fit in the room {limit} '
+                f'leaves ({int(free)} bytes); using {mb:g} MB')
 
 
 def default_output():
@@ -65,6 +82,10 @@ class Recorder(Node):
         self.queue = None
         params.install(self, SPECS, self.values, validate=self._validate, apply=self._apply)
         v = self.values
+        mb, note = fitting_queue_mb(v['max_queue_mb'], DEFAULT_QUEUE_MB)
+        if note:
+            self.get_logger().info(note)
+            self.set_parameters([Parameter('max_queue_mb', value=mb)])
         problem = queue_problem(v['max_queue_mb'])
         if problem:
             raise StartupError(problem)
@@ -112,6 +133,8 @@ class Recorder(Node):
 
     def _apply(self, values, changed):
         """Post set: the writer thread reads these at its next message."""
+        if self.queue is None:  # the start-up shrink of the default queue bound
+            return
         if 'flush_period' in changed:
             self.queue.flush_period = float(values['flush_period'])
         if 'max_queue_mb' in changed:

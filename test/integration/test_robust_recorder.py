@@ -7,6 +7,7 @@
 """
 
 import os
+import resource
 import subprocess
 
 from conftest import BIN, FIXTURES
@@ -47,3 +48,21 @@ def test_a_foreign_node_name_is_logged_cut_short(ros, tmp_path):
                    'the warning about the foreign publisher')
     (line,) = [ln for ln in client.log().splitlines() if 'ignoring a publisher' in ln]
     assert '(201 characters)' in line and name not in line and len(line) < 400, line
+
+
+def test_the_default_queue_shrinks_to_fit_a_small_machine(ros, tmp_path):
+    """Under an address-space limit that leaves less than the default 2048 MB, the recorder
+    starts anyway, with half the room as its bound, and says so."""
+    limit = 1_900_000_000  # [bytes] the recorder maps about 0.8 GB itself
+
+    def small():
+        resource.setrlimit(resource.RLIMIT_AS, (limit, limit))
+
+    proc = ros.start('recorder', '--ros-args', '-p', f'output:={tmp_path}/d', preexec_fn=small)
+    client = NodeClient(ros, 'recorder', proc)
+    mb = client.get('max_queue_mb')
+    assert 1.0 <= mb < 0.5 * (limit / 1e6), mb
+    proc.log.seek(0)
+    text = proc.log.read()
+    assert 'the default 2048 MB does not fit' in text and f'using {mb:g} MB' in text, text
+    assert proc.poll() is None
