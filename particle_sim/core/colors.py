@@ -1,7 +1,10 @@
-"""Per-particle segment colours: a value per particle through a colour ramp, tail dimmer than head.
+"""Per-particle colours: a value per particle through a colour ramp, tail dimmer than head.
 
 No ROS imports. ``color_mode`` picks the value: ``age`` (share of the lifetime used), ``speed``
 (|v| against ``speed_scale``), ``mass`` (against the new-particle mass range) or ``uniform``.
+The value picks a row of a 256-entry ramp (:func:`color_rows`, computed once per step); the
+segments take float RGBA pairs from it (:func:`colors_from_rows`), the cloud a packed
+``0xFFRRGGBB`` per particle (:data:`PACKED_LUT`, :data:`PACKED_UNIFORM`).
 """
 
 from typing import Any, Optional, Tuple
@@ -44,6 +47,22 @@ _LUT2 = _pair(_LUT)  # (LUT_SIZE, 2, 4): one gather gives both ends of a segment
 _UNIFORM2 = _pair(UNIFORM_RGB)
 
 
+def to_8bit(rgb: ArrayLike) -> np.ndarray:
+    """Colour channels in [0, 1] to 8-bit values (round to nearest), as uint32."""
+    return np.clip(np.rint(np.asarray(rgb, np.float64) * 255.0), 0, 255).astype(np.uint32)
+
+
+def pack_rgb(rgb: ArrayLike) -> np.ndarray:
+    """Head colours (..., 3) in [0, 1] as uint32 ``0xFFRRGGBB`` (bytes B, G, R, 0xFF in
+    little-endian memory: what RViz's RGB8 and Foxglove's packed colour modes read)."""
+    c = to_8bit(rgb)
+    return np.uint32(0xFF000000) | (c[..., 0] << 16) | (c[..., 1] << 8) | c[..., 2]
+
+
+PACKED_LUT = pack_rgb(_LUT)  # (LUT_SIZE,) uint32: the ramp's rows, packed
+PACKED_UNIFORM = int(pack_rgb(UNIFORM_RGB))
+
+
 def lut_index(t: ArrayLike) -> np.ndarray:
     """LUT rows (N,) intp for values t (N,) in [0, 1] (clipped; NaN counts as 0)."""
     t = np.nan_to_num(np.asarray(t, dtype=np.float32), nan=0.0, posinf=1.0, neginf=0.0)
@@ -82,17 +101,30 @@ def color_value(mode: str, age: Optional[ArrayLike] = None, life: Optional[Array
     raise ValueError(f"unknown color_mode '{mode}'; use one of {', '.join(COLOR_MODES)}")
 
 
+def color_rows(mode: str, **values: Any) -> Optional[np.ndarray]:
+    """Ramp rows (N,) intp for ``mode`` (``values`` as for :func:`color_value`); None for
+    ``uniform``."""
+    t = color_value(mode, **values)
+    return None if t is None else lut_index(t)
+
+
+def colors_from_rows(rows: Optional[np.ndarray], n: int,
+                     out: Optional[np.ndarray] = None) -> np.ndarray:
+    """RGBA (N, 2, 4) float32 for ramp ``rows`` (None: the uniform colour): ``[:, 0]`` the dim
+    tail, ``[:, 1]`` the head. ``out`` (N, 2, 4) float32 is reused if given."""
+    if out is None or out.shape != (n, 2, 4):
+        out = np.empty((n, 2, 4), np.float32)
+    if rows is None:
+        out[:] = _UNIFORM2
+    else:
+        np.take(_LUT2, rows, axis=0, out=out, mode='clip')  # clip: unbuffered
+    return out
+
+
 def segment_colors(mode: str, n: int, out: Optional[np.ndarray] = None,
                    **values: Any) -> np.ndarray:
     """RGBA (N, 2, 4) float32: ``[:, 0]`` the dim tail, ``[:, 1]`` the head.
 
     ``values`` are passed to :func:`color_value`. ``out`` (N, 2, 4) float32 is reused if given.
     """
-    if out is None or out.shape != (n, 2, 4):
-        out = np.empty((n, 2, 4), np.float32)
-    t = color_value(mode, **values)
-    if t is None:
-        out[:] = _UNIFORM2
-    else:
-        np.take(_LUT2, lut_index(t), axis=0, out=out, mode='clip')  # clip: unbuffered
-    return out
+    return colors_from_rows(color_rows(mode, **values), n, out)
