@@ -1,8 +1,10 @@
 """The ``simulator`` node: steps the physics core at ``step_rate`` and publishes what viewers need.
 
 Wiring only. The stepper thread (:mod:`particle_sim.simulation.stepper`) steps on the steady
-clock; the kernel writes ``particles/segments`` straight into a reused CDR frame, and a sender
-thread publishes that frame while the next step runs (transport/frame_pipe.py). The executor
+clock; the kernel writes ``particles/segments`` straight into a reused CDR frame, the step is
+encoded into a reused ``particles/cloud`` frame, each only while its topic has subscribers, and
+each topic's sender thread publishes its frame while the next step runs, never holding the
+stepper up (transport/frame_pipe.py). The executor
 thread only handles parameters, setpoints, the services and the 1 Hz ``/diagnostics`` timer.
 Parameter changes (post-set) and setpoints are stored as latest values (simulation/inputs.py)
 and applied at the start of the next step, so a setpoint storm cannot queue up work; a change
@@ -22,6 +24,7 @@ import os
 from geometry_msgs.msg import PointStamped, Vector3Stamped
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.node import Node
+from sensor_msgs.msg import PointCloud2
 from std_msgs.msg import Float64
 from std_srvs.srv import Trigger
 from visualization_msgs.msg import MarkerArray
@@ -34,10 +37,13 @@ from particle_sim.ros.simulator_params import REPLACED, SPECS, SPHERE
 from particle_sim.simulation import memory
 from particle_sim.simulation.inputs import Inputs, to_sim_params
 from particle_sim.simulation.intake import Intake
+from particle_sim.simulation.outputs import CloudOutput, SegmentsOutput
 from particle_sim.simulation.stepper import Stepper
 from particle_sim.transport import qos, tuning
 from particle_sim.transport.frame_pipe import FramePipe
 from particle_sim.transport.raw_publish import RawPublisher
+from particle_sim.wire import cloud, segment_frame
+from particle_sim.wire.reports import Failures
 
 REQUEST_TIMEOUT = 5.0  # [s] a service waits this long for the stepper (normally < 1 step)
 
@@ -63,18 +69,22 @@ class SimulatorNode(Node):
         except ValueError as e:
             raise StartupError(str(e)) from None
 
+        log = self.get_logger()
+        # The stepper and both sender threads report into one count (/diagnostics).
+        self.failures = Failures(log.error, log.info)
         self.seg_pub = self.create_publisher(MarkerArray, 'particles/segments', qos.SEGMENTS)
-        seg_raw = RawPublisher(self.seg_pub, log=self.get_logger().warning)
-        # Frames go out from a sender thread while the next step runs (see frame_pipe).
-        self._pipe = FramePipe(seg_raw.publish, on_error=lambda e: self.get_logger().error(
-            f'publishing particles/segments failed: {e!r}', throttle_duration_sec=1.0))
+        self.cloud_pub = self.create_publisher(PointCloud2, 'particles/cloud', qos.CLOUD)
+        # Each topic's frames go out from its own sender thread while the next step runs.
+        self._pipes = [self._pipe('particles/segments', self.seg_pub, segment_frame.reuse),
+                       self._pipe('particles/cloud', self.cloud_pub, cloud.reuse)]
+        outputs = [SegmentsOutput(self._pipes[0], self.seg_pub.get_subscription_count),
+                   CloudOutput(self._pipes[1], self.cloud_pub.get_subscription_count)]
         self.scene_pub = self.create_publisher(MarkerArray, 'scene/markers', qos.LATCHED)
         self.diagnostics = Diagnostics(self)
-        log = self.get_logger()
         self.stepper = Stepper(
-            system, self.inputs, self._pipe, subscribers=self.seg_pub.get_subscription_count,
-            stamp=self._stamp, publish_scene=self.scene_pub.publish, log_error=log.error,
-            log_info=log.info)
+            system, self.inputs, outputs, stamp=self._stamp,
+            publish_scene=self.scene_pub.publish, log_error=log.error, log_info=log.info,
+            failures=self.failures)
         self.intake = Intake(self.inputs, log.warning, self.stepper.note_setpoint)
         # Vector3Stamped has PointStamped's wire layout: header, then three float64.
         for key, kind in (('emitter', PointStamped), ('attractor', PointStamped),
@@ -91,6 +101,13 @@ class SimulatorNode(Node):
         self.get_logger().info(
             f'stepping {system.count} particles at {v["step_rate"]:g} Hz, '
             f'{len(v["obstacles"]) // SPHERE} obstacles, backend {system.backend}')
+
+    def _pipe(self, topic, publisher, make):
+        raw = RawPublisher(publisher, log=self.get_logger().warning)
+        return FramePipe(raw.publish, make,
+                         on_error=lambda e: self.failures.failed(f'{topic} publish', repr(e)),
+                         on_sent=lambda: self.failures.ok(f'{topic} publish'),
+                         name=f'{topic.rsplit("/", 1)[-1]}-sender')
 
     # --- parameters (executor thread) --------------------------------------------------------
 
@@ -153,11 +170,13 @@ class SimulatorNode(Node):
                                  level, message, values + self.intake.report())
 
     def stop(self):
-        """Stop the stepper and then the sender thread (idempotent). Also for a node whose
+        """Stop the stepper and then the sender threads (idempotent). Also for a node whose
         constructor failed: Kilted's rclpy destroys it at shutdown too."""
-        for part in (getattr(self, 'stepper', None), getattr(self, '_pipe', None)):
-            if part is not None:
-                part.stop()
+        stepper = getattr(self, 'stepper', None)
+        if stepper is not None:
+            stepper.stop()
+        for pipe in getattr(self, '_pipes', ()):
+            pipe.stop()
 
     def destroy_node(self):
         self.stop()

@@ -8,7 +8,8 @@ on every allocation. The need per particle:
   life, born, respawned): :data:`STATE_BYTES`, from their dtypes;
 - :data:`WORK_BYTES` of temporaries (respawn draws, colours, the numpy backend's
   intermediates), measured: growing from 20k to 2M particles peaks at 358 B per particle with
-  either backend, of which 117 are state and 160 the two segment frames;
+  either backend, of which 117 are state and 160 the two segment frames (measured before
+  the cloud and the third frame of each pool);
 - every particle topic's frames: :data:`FRAME_BYTES` per particle and message, times
   :data:`FRAMES_IN_FLIGHT` (the frame pipe's pool).
 
@@ -25,15 +26,18 @@ from typing import Callable, List, Mapping, Optional, Tuple
 
 import numpy as np
 
+from particle_sim.transport.frame_pipe import DEPTH
+from particle_sim.wire.cloud import POINT_STEP
+
 # (shape per particle, dtype) of every state array of ParticleSystem (see _alloc)
 _STATE = (((2, 3), np.float64), ((3,), np.float64), ((3,), np.float64), ((), np.float64),
           ((), np.int32), ((), np.int64), ((), np.bool_))
 STATE_BYTES = sum(int(np.prod(shape)) * np.dtype(dt).itemsize for shape, dt in _STATE)
 WORK_BYTES = 100  # [bytes/particle] temporaries, measured (see the module docstring)
 # [bytes/particle] of each particle topic's message: a LINE_LIST segment is 2 points of 24 B
-# and 2 colours of 16 B.
-FRAME_BYTES: Mapping[str, int] = {'particles/segments': 80}
-FRAMES_IN_FLIGHT = 2  # frames per topic the pipe keeps (one filled, one being sent)
+# and 2 colours of 16 B; a cloud point 22 B (wire/cloud.py). Both may be read at once.
+FRAME_BYTES: Mapping[str, int] = {'particles/segments': 80, 'particles/cloud': POINT_STEP}
+FRAMES_IN_FLIGHT = DEPTH  # frames per topic the pipe keeps (filled, waiting, being sent)
 
 
 def bytes_needed(n: int, frame_bytes: Mapping[str, int] = FRAME_BYTES) -> int:

@@ -25,6 +25,23 @@ class Window:
     max_ms: float = 0.0
 
 
+class TopicReport(NamedTuple):
+    """One particle topic over the window: ``stats`` is its pipe's
+    :class:`~particle_sim.transport.frame_pipe.PipeStats`; ``failures`` (key, total) pairs."""
+
+    name: str
+    subscribers: int
+    stats: Any
+    fill_ms: float  # mean time to fill one frame (colours, encoding)
+    clamped: int
+    failures: List[Tuple[str, int]]
+
+    @property
+    def prefix(self) -> str:
+        """``segments`` or ``cloud``: the last part of the topic name, for the keys."""
+        return self.name.rsplit('/', 1)[-1]
+
+
 class Report(NamedTuple):
     """A status: ``level`` is ``ok``, ``warn`` or ``error``; ``values`` are (key, value)
     pairs."""
@@ -34,16 +51,33 @@ class Report(NamedTuple):
     values: List[Tuple[str, Any]]
 
 
-def report(w: Window, now: float, *, target: float, send_ms: float, count: int,
-           subscribers: int, backend: str, dropped_total: int, steps_total: int,
-           step: int = 0, failures: int = 0, failures_total: int = 0,
+def _topic_values(t: TopicReport, elapsed: float) -> List[Tuple[str, Any]]:
+    p, s = t.prefix, t.stats
+    out: List[Tuple[str, Any]] = [
+        (f'{p}_subscribers', t.subscribers),
+        (f'{p}_frames_per_s', f'{s.sent / elapsed:.1f}'),
+        (f'{p}_fill_ms', f'{t.fill_ms:.3f}'),
+        (f'{p}_publish_ms', f'{s.send_ms:.3f}'),
+        (f'{p}_superseded', s.superseded),
+        (f'{p}_skipped', s.skipped),
+    ]
+    out += [(f'{p}_{key}', total) for key, total in t.failures]
+    if p == 'cloud':
+        out.append((f'{p}_clamped_total', t.clamped))
+    return out
+
+
+def report(w: Window, now: float, *, target: float, topics: List[TopicReport], count: int,
+           backend: str, dropped_total: int, steps_total: int, step: int = 0,
+           failures: int = 0, failures_total: int = 0,
            failing: Optional[Dict[str, int]] = None,
            requested: Optional[int] = None) -> Report:
     """The status of window ``w`` ending at ``now`` [s]; ``target`` the step rate [Hz],
-    ``send_ms`` the sender thread's mean publish time; ``steps_total`` every step the node
-    made, ``step`` the simulation's step since its start or last reset; ``failures`` in this
-    window and since start, ``failing`` the kinds failing now (kind -> failures in a row);
-    ``requested`` the particle_count parameter (``count`` is what the pool holds)."""
+    ``topics`` the particle topics' windows; ``steps_total`` every step the node made,
+    ``step`` the simulation's step since its start or last reset; ``failures`` in this
+    window and since start, ``failing`` the kinds failing now (kind -> failures in a row, a
+    topic's stages among them); ``requested`` the particle_count parameter (``count`` is what
+    the pool holds)."""
     elapsed = max(now - w.t0, 1e-9)
     n = max(w.steps, 1)
     rate = w.steps / elapsed
@@ -56,10 +90,10 @@ def report(w: Window, now: float, *, target: float, send_ms: float, count: int,
     if failing:
         level = 'error'
         message += '; failing: ' + ', '.join(f'{k} ({n} in a row)' for k, n in failing.items())
-    return Report(level, message, [
+    send_ms = max((t.stats.send_ms for t in topics), default=0.0)
+    values: List[Tuple[str, Any]] = [
         ('particle_count', count),
         ('particle_count_requested', count if requested is None else requested),
-        ('segment_subscribers', subscribers),
         ('step_rate_target_hz', f'{target:g}'),
         ('step_rate_hz', f'{rate:.2f}'),
         ('step_ms', f'{w.step_ms / n:.3f}'),
@@ -76,4 +110,7 @@ def report(w: Window, now: float, *, target: float, send_ms: float, count: int,
         ('step', step),
         ('failures', failures),
         ('failures_total', failures_total),
-    ])
+    ]
+    for t in topics:
+        values += _topic_values(t, elapsed)
+    return Report(level, message, values)

@@ -1,9 +1,17 @@
-"""The simulator's stepper thread: fixed-rate steps on the steady clock, frames to the sender.
+"""The simulator's stepper thread: fixed-rate steps on the steady clock, frames to the senders.
 
-Each step takes the latest inputs (:class:`~particle_sim.simulation.inputs.Inputs`), steps
-the particle system straight into a reused CDR frame from the frame pipe, colours and stamps
-it and submits it; the pipe's sender thread publishes it while the next step runs. No ROS
-imports: the node injects what touches ROS (subscriber count, clock stamp, scene publisher).
+Each step takes the latest inputs (:class:`~particle_sim.simulation.inputs.Inputs`) and, for
+every particle topic that has subscribers (:mod:`~particle_sim.simulation.outputs`), a reused
+CDR frame from that topic's frame pipe: the kernel steps straight into the segments frame (or
+into a scratch buffer when nobody listens to the segments), then each frame is coloured,
+stamped and submitted; each topic's sender thread publishes it while the next step runs. An
+unwatched topic costs nothing per step. The stepper never waits for a sender: a pipe whose
+frames are all in flight makes its topic skip that step (transport/frame_pipe.py). A failure
+to build, fill or send one topic's frame is logged once, counted and tried again on the next
+step (kinds ``<topic> alloc``, ``encode``, ``publish`` of the Failures below); the other
+topic and the physics go on. No
+ROS imports: the node injects what touches ROS (pipes, subscriber counts, clock, scene
+publisher).
 
 Requests from the node's services (:mod:`~particle_sim.simulation.requests`: reset, one step
 while paused, burst) wake the thread and are carried out between two steps, each with a frame
@@ -20,9 +28,11 @@ a resize that fails keeps the particles there are.
 
 import threading
 import time
-from typing import Any, Callable, Optional, Tuple
+from typing import Any, Callable, Dict, Optional, Sequence, Tuple
 
-from particle_sim.core.colors import segment_colors
+import numpy as np
+
+from particle_sim.core.colors import color_rows
 from particle_sim.core.system import ParticleSystem
 from particle_sim.simulation import stats
 from particle_sim.simulation.inputs import Inputs
@@ -44,21 +54,27 @@ def _xyz(v: Any) -> str:
 class Stepper:
     """Steps ``system`` at ``inputs.live['step_rate']`` in a thread of its own.
 
-    ``pipe`` is a :class:`~particle_sim.transport.frame_pipe.FramePipe`; ``subscribers()`` the
-    number of segment subscribers (none: no frame is filled); ``stamp()`` the clock's (sec,
-    nanosec); ``publish_scene(bytes)`` sends ``scene/markers``; ``log_error(text)`` and
-    ``log_info(text)`` report (failures once, and their recovery).
+    ``outputs`` are the particle topics (:class:`~particle_sim.simulation.outputs.Output`,
+    each with its :class:`~particle_sim.transport.frame_pipe.FramePipe`); a
+    :class:`~particle_sim.simulation.outputs.SegmentsOutput` among them receives the step
+    itself. ``stamp()`` is the clock's (sec, nanosec); ``publish_scene(bytes)`` sends
+    ``scene/markers``; ``log_error(text)`` and ``log_info(text)`` report. ``failures`` counts
+    what goes wrong per topic (the node's sender threads report into it too).
     """
 
-    def __init__(self, system: ParticleSystem, inputs: Inputs, pipe: Any,
-                 subscribers: Callable[[], int], stamp: Callable[[], Tuple[int, int]],
+    def __init__(self, system: ParticleSystem, inputs: Inputs, outputs: Sequence[Any],
+                 stamp: Callable[[], Tuple[int, int]],
                  publish_scene: Callable[[bytes], None],
                  log_error: Callable[[str], None],
-                 log_info: Optional[Callable[[str], None]] = None) -> None:
-        self.system, self.inputs, self._pipe = system, inputs, pipe
-        self._subscribers, self._stamp = subscribers, stamp
+                 log_info: Optional[Callable[[str], None]] = None,
+                 failures: Optional[Failures] = None) -> None:
+        self.system, self.inputs, self.outputs = system, inputs, list(outputs)
+        self._segments = next((o for o in self.outputs if o.name.endswith('segments')), None)
+        self._stamp = stamp
         self._publish_scene, self._log_error = publish_scene, log_error
-        self.failures = Failures(log_error, log_info or log_error)
+        # the node's sender threads report their publish outcomes into the same counts
+        self.failures = failures or Failures(log_error, log_info or log_error)
+        self._scratch: Optional[np.ndarray] = None  # segments when no segments frame is built
         self.window = stats.Window()
         self.dropped_total = 0
         self.steps_total = 0
@@ -82,14 +98,16 @@ class Stepper:
         """The status of the window since the last call; a fresh window starts."""
         w, self.window = self.window, stats.Window()
         now = time.monotonic()
-        _, send_ms = self._pipe.take_stats()
+        topics = [stats.TopicReport(o.name, o.count, o.pipe.take_stats(), o.take_fill_ms(),
+                                    o.clamped, o.failure_totals(self.failures))
+                  for o in self.outputs]
         return stats.report(
-            w, now, target=self.inputs.live['step_rate'], send_ms=send_ms,
-            count=self.system.count, subscribers=self._subscribers(),
-            backend=self.system.backend, dropped_total=self.dropped_total,
-            steps_total=self.steps_total, step=self.system.steps,
-            failures=self.failures.take_window(), failures_total=self.failures.total,
-            failing=self.failures.failing(), requested=self.inputs.live['particle_count'])
+            w, now, target=self.inputs.live['step_rate'], topics=topics,
+            count=self.system.count, backend=self.system.backend,
+            dropped_total=self.dropped_total, steps_total=self.steps_total,
+            step=self.system.steps, failures=self.failures.take_window(),
+            failures_total=self.failures.total, failing=self.failures.failing(),
+            requested=self.inputs.live['particle_count'])
 
     def _sync(self) -> bool:
         """Apply the latest parameters and setpoints and bring the pool to ``particle_count``;
@@ -132,33 +150,29 @@ class Stepper:
         else:
             stepping = request.kind == 'step'
         stamp = self._stamp()
-        frame = None
-        if self._subscribers() > 0:  # nobody: skip 8 MB of work
-            frame = self._pipe.acquire(ps.count, v['frame_id'], 'segments', v['line_width'])
+        frames = self._acquire(ps.count, v)  # only topics with subscribers; never waits
+        seg_frame = frames.get(self._segments) if self._segments is not None else None
         tw = time.perf_counter()
         message = ''
         try:
+            target = seg_frame.points if seg_frame is not None else self._own(ps.count)
             if stepping:
-                ps.step(out=None if frame is None else frame.points)  # straight into the frame
-            elif frame is not None:
-                ps.use_segments(frame.points)  # the frozen segments, then any change, go here
-            elif request is not None:
-                ps.use_segments(ps.segments.copy())  # never into a frame still being sent
+                ps.step(out=target)  # straight into the segments frame
+            elif seg_frame is not None or request is not None:
+                ps.use_segments(target)  # the frozen segments, then any change, go here
             if request is not None:
                 message = self._carry_out(request)
-            t1 = time.perf_counter()
-            if frame is not None:
-                self._fill(frame, stamp, v['color_mode'])
-                self._pipe.submit(frame)
         except BaseException as e:
-            if frame is not None:
-                self._pipe.release(frame)  # back to the pool, or the stepper would starve
+            for out, frame in frames.items():
+                out.pipe.release(frame)  # back to the pool, or the topic would starve
             if request is not None:
                 request.finish(False, str(e) if isinstance(e, ValueError) else
                                f'{request.kind} failed: {e!r}')
                 if isinstance(e, ValueError):
                     return  # refused with its reason; nothing changed
             raise
+        t1 = time.perf_counter()
+        self._fill(frames, stamp, v['color_mode'], keep=request is not None)
         t2 = time.perf_counter()
         p = ps.params
         if scene:
@@ -201,15 +215,56 @@ class Stepper:
             return f'one step of {ps.params.dt:g} s; now at step {ps.steps}'
         raise ValueError(f'unknown request {request.kind!r}')
 
-    def _fill(self, frame: Any, stamp: Tuple[int, int], color_mode: str) -> None:
-        """Stamp and colours of ``frame``, whose points hold the system's segments."""
+    def _own(self, n: int) -> np.ndarray:
+        """The stepper's own (n, 2, 3) segments buffer, for steps no segments frame takes."""
+        if self._scratch is None or self._scratch.shape[0] != n:
+            self._scratch = np.zeros((n, 2, 3))
+        return self._scratch
+
+    def _acquire(self, n: int, live: Dict[str, Any]) -> Dict[Any, Any]:
+        """{output: frame} for every topic that has subscribers and a frame to spare."""
+        frames = {}
+        for out in self.outputs:
+            if not out.wanted():
+                continue
+            try:
+                frame = out.pipe.acquire(*out.layout(n, live))
+            except Exception as e:  # noqa: BLE001 - MemoryError and the like: this topic only
+                self.failures.failed(out.kind('alloc'), repr(e))
+                continue
+            self.failures.ok(out.kind('alloc'))
+            if frame is not None:
+                frames[out] = frame
+        return frames
+
+    def _fill(self, frames: Dict[Any, Any], stamp: Tuple[int, int], color_mode: str,
+              keep: bool) -> None:
+        """Colour, stamp and submit each frame (the system holds this step's segments)."""
+        if not frames:
+            return
         ps = self.system
         p = ps.params
-        frame.set_stamp(*stamp)
-        segment_colors(
-            color_mode, ps.count, out=frame.colors, age=ps.age, life=ps.life, v=ps.v,
-            m=ps.m, speed_scale=SPEED_SCALE,
-            mass_range=(p.mass_mean - p.mass_spread, p.mass_mean + p.mass_spread))
+        try:
+            rows = color_rows(
+                color_mode, age=ps.age, life=ps.life, v=ps.v, m=ps.m, speed_scale=SPEED_SCALE,
+                mass_range=(p.mass_mean - p.mass_spread, p.mass_mean + p.mass_spread))
+        except Exception as e:  # noqa: BLE001 - counted for every topic waiting for it
+            for out, frame in frames.items():
+                out.pipe.release(frame)
+                self.failures.failed(out.kind('encode'), repr(e))
+            return
+        for out, frame in frames.items():
+            t0 = time.perf_counter()
+            try:
+                out.fill(frame, ps, rows, stamp)
+            except Exception as e:  # noqa: BLE001 - this topic only; tried again next step
+                out.pipe.release(frame)
+                self.failures.failed(out.kind('encode'), repr(e))
+                continue
+            out.fill_s += time.perf_counter() - t0
+            out.filled += 1
+            self.failures.ok(out.kind('encode'))
+            out.pipe.submit(frame, keep=keep)
 
     def _serve(self) -> None:
         """Carry out every queued request now, each with its own frame."""

@@ -24,6 +24,12 @@ def keep_last(depth: int, reliable: bool = True, latched: bool = False) -> QoSPr
 
 # particles/segments: reliable, only the newest frame queued, nothing kept for late joiners.
 SEGMENTS = keep_last(1)
+# particles/cloud, as the simulator offers it: the same. Reliable readers (the recorder) and
+# best-effort ones (`ros2 topic hz`, sensor-data QoS) both match.
+CLOUD = keep_last(1)
+# particles/cloud, as the viewer takes it: reliable with room for two frames, so that across
+# a network a frame still being repaired does not block the next one (docs/distributed.md).
+CLOUD_READER = keep_last(2)
 # scene/markers and curve/markers: the last array stays for subscribers that join later.
 LATCHED = keep_last(1, latched=True)
 # setpoints/*: reliable with a short queue; the simulator only uses the latest.

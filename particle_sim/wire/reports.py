@@ -103,6 +103,7 @@ class Failures:
         self.error, self.info = error, info
         self._lock = threading.Lock()
         self._failing: Dict[str, int] = {}  # kind -> failures since it last worked
+        self._totals: Dict[str, int] = {}  # kind -> failures since start
         self.total = 0
         self.window = 0
         self.last: Optional[str] = None
@@ -111,6 +112,7 @@ class Failures:
         """One failure of ``kind`` (``step``, ``resize``, ``scene``...); ``what`` says why."""
         with self._lock:
             n = self._failing[kind] = self._failing.get(kind, 0) + 1
+            self._totals[kind] = self._totals.get(kind, 0) + 1
             self.total += 1
             self.window += 1
             self.last = f'{kind}: {what}'
@@ -125,6 +127,11 @@ class Failures:
                 return
             n = self._failing.pop(kind)
         self.info(f'{kind} works again after {n} failure{"s" if n > 1 else ""}')
+
+    def count(self, kind: str) -> int:
+        """Failures of ``kind`` since start."""
+        with self._lock:
+            return self._totals.get(kind, 0)
 
     def failing(self) -> Dict[str, int]:
         """{kind: failures in a row} of the kinds failing now."""

@@ -5,6 +5,7 @@ import resource
 import subprocess
 import sys
 import threading
+import time
 
 import numpy as np
 import pytest
@@ -49,10 +50,16 @@ class _Sender:
         self.sent = []
         self.gate = threading.Event()
         self.gate.set()
+        self.busy = threading.Event()  # set once a send has started
 
     def __call__(self, buf):
+        self.busy.set()
         self.gate.wait(5)
-        self.sent.append(bytes(buf[8:16]))  # the stamp
+        self.sent.append(int.from_bytes(bytes(buf[8:12]), 'little'))  # the stamp's seconds
+
+
+def _pipe(send, **kw):
+    return FramePipe(send, segment_frame.reuse, **kw)
 
 
 def _frame(pipe, stamp):
@@ -61,38 +68,52 @@ def _frame(pipe, stamp):
     return f
 
 
-def test_pipe_sends_in_order_and_recycles_two_frames():
+def test_pipe_sends_in_order_the_newest_wins_and_three_frames_recycle():
     send = _Sender()
-    pipe = FramePipe(send)
+    pipe = _pipe(send)
     seen = set()
-    for k in range(20):
+    for k in range(200):
         f = _frame(pipe, k)
         seen.add(id(f))
         pipe.submit(f)
-    pipe.stop()  # sends what is queued first
-    assert [int.from_bytes(s[:4], 'little') for s in send.sent] == list(range(20))
-    assert len(seen) <= 2  # frames come back to the pool; nothing is allocated per step
-    n, ms = pipe.take_stats()
-    assert n == 20 and ms >= 0.0
+    pipe.stop()  # sends what is waiting first
+    stats = pipe.take_stats()
+    assert send.sent == sorted(send.sent) and send.sent[-1] == 199, 'in order, newest last'
+    assert stats.sent == len(send.sent) and stats.sent + stats.superseded == 200
+    assert len(seen) <= 3  # frames come back to the pool; nothing is allocated per step
 
 
-def test_pipe_makes_the_stepper_wait_when_every_frame_is_in_flight():
+def test_a_stuck_sender_never_makes_the_stepper_wait_and_gets_the_newest_frame_next():
     send = _Sender()
     send.gate.clear()  # the sender is stuck on the first frame
-    pipe = FramePipe(send)
+    pipe = _pipe(send)
     pipe.submit(_frame(pipe, 1))
-    pipe.submit(_frame(pipe, 2))
-    got = []
-    t = threading.Thread(target=lambda: got.append(pipe.acquire(3)))
-    t.start()
-    t.join(0.3)
-    assert t.is_alive() and not got  # no third frame while two are queued
+    assert send.busy.wait(5)
+    t0 = time.monotonic()
+    for k in range(2, 12):  # ten more steps while the first frame is still going out
+        pipe.submit(_frame(pipe, k))
+    assert time.monotonic() - t0 < 0.5, 'acquire or submit waited for the sender'
+    assert pipe.waiting == 1
     send.gate.set()
-    t.join(5)
-    assert got and not t.is_alive()
-    pipe.release(got[0])
     pipe.stop()
-    assert len(send.sent) == 2
+    assert send.sent == [1, 11]  # the stuck frame, then the newest: no backlog
+    stats = pipe.take_stats()
+    assert stats.superseded == 9 and stats.skipped == 0
+
+
+def test_a_kept_frame_is_never_superseded_and_a_full_pool_skips():
+    send = _Sender()
+    send.gate.clear()
+    pipe = _pipe(send)
+    pipe.submit(_frame(pipe, 1))
+    assert send.busy.wait(5)
+    pipe.submit(_frame(pipe, 2), keep=True)  # the frame that shows a service request
+    pipe.submit(_frame(pipe, 3))
+    assert pipe.acquire(3) is None, 'sending, kept and newest: every frame is in flight'
+    send.gate.set()
+    pipe.stop()
+    assert send.sent == [1, 2, 3]
+    assert pipe.take_stats().skipped == 1
 
 
 def test_pipe_reports_a_failed_send_and_keeps_going():
@@ -104,11 +125,50 @@ def test_pipe_reports_a_failed_send_and_keeps_going():
         if len(calls) == 1:
             raise RuntimeError('boom')
 
-    pipe = FramePipe(send, on_error=errors.append)
+    pipe = _pipe(send, on_error=errors.append)
     for k in range(3):
         pipe.submit(_frame(pipe, k))
+        while pipe.waiting:
+            time.sleep(0.001)
     pipe.stop()
     assert len(calls) == 3 and [str(e) for e in errors] == ['boom']
+    stats = pipe.take_stats()
+    assert stats.failed == 1 and stats.sent == 2
+
+
+def test_a_frame_that_cannot_be_built_leaves_the_pool_whole():
+    def make(frame, n):
+        if n > 50:
+            raise MemoryError(f'{n} particles')
+        return segment_frame.reuse(frame, n)
+
+    sent = []
+    pipe = FramePipe(lambda buf: sent.append(len(buf)), make)
+    for n in (20, 100, 100, 100, 100, 2):
+        try:
+            f = pipe.acquire(n)
+        except MemoryError:
+            continue
+        pipe.submit(f)
+        while pipe.waiting:
+            time.sleep(0.001)
+    for _ in range(5):  # every slot came back: a full pool is still there
+        frames = [pipe.acquire(2) for _ in range(3)]
+        assert all(f is not None for f in frames)
+        for f in frames:
+            pipe.release(f)
+    pipe.stop()
+    assert len(sent) == 2
+
+
+def test_dropped_free_frames_are_built_again_when_needed():
+    pipe = _pipe(lambda buf: None)
+    f = pipe.acquire(5)
+    pipe.release(f)
+    pipe.drop_free()
+    g = pipe.acquire(5)
+    assert g is not f and len(decode_marker_array(g.buffer)[0].points) == 10
+    pipe.stop()
 
 
 def test_schedule_on_time_late_and_overloaded():

@@ -9,9 +9,11 @@ from conftest import wait_for
 from particle_sim.core.system import ParticleSystem
 from particle_sim.ros.simulator_params import SPECS
 from particle_sim.simulation.inputs import Inputs
+from particle_sim.simulation.outputs import SegmentsOutput
 from particle_sim.simulation.requests import Requests
 from particle_sim.simulation.stepper import STOPPING, Stepper
 from particle_sim.transport.frame_pipe import FramePipe
+from particle_sim.wire import segment_frame
 from particle_sim.wire.markers import decode_marker_array
 
 EMITTER = [-3.0, 0.0, 0.3]
@@ -31,9 +33,9 @@ class Rig:
                                      backend='numpy')
         self.frames = []
         self._lock = threading.Lock()
-        self.pipe = FramePipe(self._send)
+        self.pipe = FramePipe(self._send, segment_frame.reuse)
         self.errors = []
-        self.stepper = Stepper(self.system, self.inputs, self.pipe, subscribers=lambda: 1,
+        self.stepper = Stepper(self.system, self.inputs, [SegmentsOutput(self.pipe, lambda: 1)],
                                stamp=lambda: (1, 2), publish_scene=lambda b: None,
                                log_error=self.errors.append)
         self.stepper.start()

@@ -15,6 +15,7 @@ TYPED = [
     'particle_sim/ros/recorder_params.py', 'particle_sim/ros/player_params.py',
     'particle_sim/ros/diagnostics.py', 'particle_sim/ros/processes.py',
     'particle_sim/transport/qos.py', 'particle_sim/transport/shards.py',
+    'particle_sim/transport/frame_pipe.py',
     'particle_sim/transport/tuning.py', 'particle_sim/transport/topics.py',
     'particle_sim/bag/types.py', 'particle_sim/transport/distro.py',
     'particle_sim/transport/shm_cleanup.py', 'particle_sim/ros/names.py',
