@@ -5,10 +5,10 @@ the main thread (GLFW needs it); a ROS executor spins in a background thread, re
 MarkerArrays as raw CDR bytes and decodes them with the package's numpy codec
 (:class:`~particle_sim.viewer.feed.Feed`); the newest frame wins.
 
-Subscribes (relative names): every topic in ``segment_topics`` (default
-``particles/segments``), ``scene/markers`` and ``curve/markers`` (transient-local). Publishes
-its status on ``/diagnostics`` once a second (``<node>: viewer``): frames received, drawn and
-rejected per topic, PNGs written and failed.
+Subscribes (relative names): every topic in ``cloud_topics`` (default ``particles/cloud``,
+PointCloud2) and in ``segment_topics`` (MarkerArray; none by default), ``scene/markers`` and
+``curve/markers`` (transient-local). Publishes its status on ``/diagnostics`` once a second
+(``<node>: viewer``): frames received, drawn and rejected per topic, PNGs written and failed.
 
 ``output_dir`` is created and probed at start-up (one line and exit status 2 if it cannot be
 written); a change at run time must stay inside ``output_roots`` and be writable. A headless
@@ -21,13 +21,14 @@ import threading
 
 from rclpy.node import Node
 from rclpy.parameter import Parameter
+from sensor_msgs.msg import PointCloud2
 from visualization_msgs.msg import MarkerArray
 
 from particle_sim.ros import deps, params
 from particle_sim.ros.diagnostics import Diagnostics
 from particle_sim.ros.launch_plan import has_display
 from particle_sim.ros.node_main import StartupError, run
-from particle_sim.ros.viewer_params import SETTINGS, SPECS
+from particle_sim.ros.viewer_params import SETTINGS, SPECS, particle_topics
 from particle_sim.transport import qos
 from particle_sim.transport.files import Roots
 from particle_sim.viewer import output
@@ -53,9 +54,11 @@ class ViewerNode(Node):
         self.roots = Roots(self.values['output_roots'], 'output_roots')
         params.install(self, SPECS, self.values, validate=self._validate, apply=self._apply)
         log = self.get_logger()
-        topics = list(self.values['segment_topics'])
-        if not topics:
-            raise StartupError('segment_topics is empty: give at least one topic')
+        clouds, segments = particle_topics(self.values['cloud_topics'],
+                                           self.values['segment_topics'])
+        if not clouds and not segments:
+            raise StartupError('cloud_topics and segment_topics are both empty: give at least '
+                               'one particle topic')
         out = self.values['output_dir']
         try:
             output.prepare(out)
@@ -63,11 +66,15 @@ class ViewerNode(Node):
             raise StartupError(f'output_dir {out}: cannot write PNGs there: '
                                f'{e.strerror if isinstance(e, OSError) else e}') from None
         self.roots.add(out)  # the operator chose it: it and its subfolders stay allowed
-        self.feed = Feed(topics, self.values['fixed_frame'], warn=log.warning, info=log.info,
-                         error=log.error)
+        self.feed = Feed(clouds + segments, self.values['fixed_frame'], warn=log.warning,
+                         info=log.info, error=log.error)
         self.subs = [self.create_subscription(
+            PointCloud2, t, lambda buf, t=t: self.feed.on_cloud(t, buf), qos.CLOUD_READER,
+            raw=True) for t in clouds]
+        self.subs += [self.create_subscription(
             MarkerArray, t, lambda buf, t=t: self.feed.on_segments(t, buf), qos.SEGMENTS,
-            raw=True) for t in topics]
+            raw=True) for t in segments]
+        log.info(f'drawing particles from {", ".join(clouds + segments)}')
         self.subs.append(self.create_subscription(
             MarkerArray, 'scene/markers', self.feed.on_scene, qos.LATCHED, raw=True))
         self.subs.append(self.create_subscription(

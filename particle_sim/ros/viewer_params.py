@@ -4,7 +4,7 @@ The panel offers the choices written here (``render_mode``, through
 :func:`~particle_sim.ros.spec.choices`).
 """
 
-from typing import Optional, Tuple
+from typing import List, Optional, Tuple
 
 from particle_sim.ros.spec import Spec
 from particle_sim.viewer.render.colors import parse_color
@@ -29,6 +29,7 @@ def check_max_fps(fps: float) -> Optional[str]:
     return None
 
 
+DEFAULT_CLOUD_TOPICS: List[str] = ['particles/cloud']
 S = Spec
 SPECS: Tuple[Spec, ...] = (
     S('headless', bool, False, 'Render offscreen with EGL (no display) and write PNG frames.',
@@ -67,11 +68,24 @@ SPECS: Tuple[Spec, ...] = (
       read_only=True, name_kind='node_path'),
     S('animator_node', str, 'curve_animator', 'The curve animator the panel controls.',
       read_only=True, name_kind='node_path'),
-    S('segment_topics', 'string[]', ['particles/segments'], 'Segment topics drawn together '
-      '(one per simulator shard).', read_only=True, name_kind='topic'),
+    S('cloud_topics', 'string[]', DEFAULT_CLOUD_TOPICS, 'PointCloud2 particle topics drawn '
+      'together (one per simulator shard).', read_only=True, name_kind='topic'),
+    S('segment_topics', 'string[]', [], 'MarkerArray (LINE_LIST) particle topics drawn with '
+      'the clouds; given while cloud_topics keeps its default, they are drawn instead of it.',
+      read_only=True, name_kind='topic'),
 )
 # Parameters that are fields of viewer.app.Settings, applied live.
 SETTINGS: Tuple[str, ...] = (
     'headless', 'width', 'height', 'render_mode', 'show_constraints', 'blending', 'point_size',
     'background', 'show_grid', 'output_dir', 'frame_interval', 'duration', 'max_fps',
     'record_window', 'show_panel')
+
+
+def particle_topics(cloud_topics: List[str], segment_topics: List[str]) -> Tuple[List[str],
+                                                                              List[str]]:
+    """(cloud topics, segment topics) the viewer subscribes to: segment topics alone replace
+    the default cloud topic (a user who names the segments wants those, not both)."""
+    clouds = list(cloud_topics)
+    if segment_topics and clouds == DEFAULT_CLOUD_TOPICS:
+        clouds = []
+    return clouds, list(segment_topics)

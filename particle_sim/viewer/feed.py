@@ -1,8 +1,11 @@
-"""Between the ROS thread and the render loop: decode raw MarkerArray bytes, newest frame wins.
+"""Between the ROS thread and the render loop: decode raw particle bytes, newest frame wins.
 
-No ROS and no GL imports. The ROS thread calls :meth:`Feed.on_segments`, :meth:`Feed.on_scene`
-and :meth:`Feed.on_curve` with the raw CDR bytes of a subscription (``raw=True``); decoding and
-the conversion to float32 draw data happen there. The render loop calls :meth:`Feed.take`,
+No ROS and no GL imports. The ROS thread calls :meth:`Feed.on_cloud` (``particles/cloud``,
+PointCloud2), :meth:`Feed.on_segments` (``particles/segments``, MarkerArray),
+:meth:`Feed.on_scene` and :meth:`Feed.on_curve` with the raw CDR bytes of a subscription
+(``raw=True``); decoding and the conversion to float32 draw data happen there, both particle
+kinds into the same :class:`~particle_sim.viewer.render.geometry.Segments` at the cloud's
+precision, so either topic draws the same picture. The render loop calls :meth:`Feed.take`,
 which holds the lock only long enough to swap references, so drawing never waits for ROS.
 The latched layers are decoded and built on a worker thread of their own, within caps
 (:mod:`particle_sim.viewer.layers`), so a huge scene never stalls the particles.
@@ -17,26 +20,33 @@ import time
 import numpy as np
 
 from particle_sim.viewer.layers import Layers
-from particle_sim.viewer.render.geometry import LINE_LIST, Segments, segments_from_markers
+from particle_sim.viewer.render.geometry import (
+    LINE_LIST,
+    Segments,
+    segments_from_cloud,
+    segments_from_markers,
+)
+from particle_sim.wire.cloud import decode_cloud
 from particle_sim.wire.markers import decode_marker_array
 from particle_sim.wire.reports import Failures, Rejections, Throttle, shorten
 
-STALE_AFTER = 1.0  # [s] without segments before the viewer says "no data"
+STALE_AFTER = 1.0  # [s] without particles before the viewer says "no data"
 STARTUP_GRACE = 5.0  # [s] before the first frame: discovery and GL set-up take a few seconds
 
 
 class Feed:
     """Newest decoded data per topic; ``warn(text)`` and ``info(text)`` report problems.
 
-    ``segment_topics`` are the topics whose LINE_LIST segments are drawn together (shards).
-    Markers whose ``frame_id`` is not ``fixed_frame`` (or empty) are skipped with a warning.
-    ``threaded_layers=False`` builds the latched layers in the calling thread (tests).
+    ``topics`` are the particle topics drawn together (shards), clouds or segments, in the
+    order they are drawn. Markers and clouds whose ``frame_id`` is not ``fixed_frame`` (or
+    empty) are skipped with a warning. ``threaded_layers=False`` builds the latched layers in
+    the calling thread (tests).
     """
 
-    def __init__(self, segment_topics, fixed_frame='map', warn=print, info=print,
+    def __init__(self, topics, fixed_frame='map', warn=print, info=print,
                  clock=time.monotonic, decode=decode_marker_array, error=None,
                  threaded_layers=True):
-        self.topics = list(segment_topics)
+        self.topics = list(topics)
         self.fixed_frame = fixed_frame
         self.warn, self.info, self.clock, self.decode = warn, info, clock, decode
         self.throttle = Throttle(5.0, clock)
@@ -65,17 +75,19 @@ class Feed:
         """Messages refused on every topic since start."""
         return self.rejections.total
 
-    def _decode(self, topic, buf):
+    def _decode(self, topic, buf, decode=None, kind='MarkerArray'):
         try:
-            return self.decode(buf)
+            return (decode or self.decode)(buf)
         except ValueError as e:  # CodecError is a ValueError
-            self.rejections.reject(topic, f'rejected a malformed MarkerArray ({len(buf)} '
+            self.rejections.reject(topic, f'rejected a malformed {kind} ({len(buf)} '
                                    f'bytes): {e}')
             return None
 
+    def _frame_ok(self, frame_id):
+        return frame_id in ('', self.fixed_frame) or frame_id.lstrip('/') == self.fixed_frame
+
     def _in_frame(self, topic, markers):
-        keep = [m for m in markers if m.frame_id in ('', self.fixed_frame)
-                or m.frame_id.lstrip('/') == self.fixed_frame]
+        keep = [m for m in markers if self._frame_ok(m.frame_id)]
         if len(keep) != len(markers) and self.throttle(('frame', topic)):
             others = sorted({m.frame_id for m in markers} - {m.frame_id for m in keep})
             shown = ', '.join(shorten(f, 40) for f in others[:5])
@@ -103,47 +115,73 @@ class Feed:
         return None
 
     def on_segments(self, topic, buf):
-        """Raw bytes of one segments message. Decoded at once when the render loop has taken
-        the last decoded frame of ``topic``; otherwise kept (newest wins) for :meth:`catch_up`,
-        so a viewer drawing 10 frames/s does not decode 60 messages/s."""
+        """Raw bytes of one segments message (MarkerArray). Decoded at once when the render
+        loop has taken the last decoded frame of ``topic``; otherwise kept (newest wins) for
+        :meth:`catch_up`, so a viewer drawing 10 frames/s does not decode 60 messages/s."""
+        self._arrive(topic, buf, 'segments')
+
+    def on_cloud(self, topic, buf):
+        """Raw bytes of one cloud message (PointCloud2); as :meth:`on_segments`."""
+        self._arrive(topic, buf, 'cloud')
+
+    def _arrive(self, topic, buf, kind):
         now = self.clock()
         with self._lock:
             self.received += 1
             self._arrival[topic] = now
             self.last_arrival = now
             if topic in self._undrawn:
-                self._raw[topic] = (buf, now)
+                self._raw[topic] = (buf, now, kind)
                 return
             self._raw.pop(topic, None)
-        self._decode_segments(topic, buf, now)
+        self._decode_particles(topic, buf, now, kind)
 
     def catch_up(self):
         """Decode kept bytes for topics whose last frame was drawn (call a few times a second
         from the ROS thread: it matters when a publisher stops or sends slowly)."""
         with self._lock:
-            todo = [(t, b, at) for t, (b, at) in self._raw.items() if t not in self._undrawn]
-            for t, _, _ in todo:
+            todo = [(t, *rest) for t, rest in self._raw.items() if t not in self._undrawn]
+            for t, *_ in todo:
                 del self._raw[t]
-        for topic, buf, at in todo:
-            self._decode_segments(topic, buf, at)
+        for topic, buf, at, kind in todo:
+            self._decode_particles(topic, buf, at, kind)
 
-    def _decode_segments(self, topic, buf, at):
+    def _from_cloud(self, topic, buf):
+        """(Segments or None, why it cannot be drawn or None) for one PointCloud2."""
+        c = self._decode(topic, buf, decode_cloud, 'PointCloud2')
+        if c is None:
+            return None, None  # rejected already
+        if not self._frame_ok(c.frame_id):
+            return None, f'the cloud is in frame {shorten(c.frame_id, 40)!r}, not the fixed ' \
+                f'frame {self.fixed_frame!r}'
+        try:
+            return segments_from_cloud(c), None
+        except (ValueError, IndexError) as e:
+            return None, str(e)
+
+    def _from_markers(self, topic, buf):
+        """(Segments or None, why it cannot be drawn or None) for one MarkerArray."""
         markers = self._decode(topic, buf)
         if markers is None:
-            return
+            return None, None
         kept = self._in_frame(topic, markers)
         problem = self._segments_problem(markers, kept)
-        seg = None
-        if problem is None:
-            try:
-                seg = segments_from_markers(kept)
-            except (ValueError, IndexError) as e:
-                problem = str(e)
-        if seg is not None and not np.isfinite(seg.points).all():
-            problem = 'points that are not finite (NaN or inf)'
         if problem is not None:
-            self.rejections.reject(topic, f'rejected a segments frame ({len(buf)} bytes): '
+            return None, problem
+        try:
+            return segments_from_markers(kept, canonical=True), None
+        except (ValueError, IndexError) as e:
+            return None, str(e)
+
+    def _decode_particles(self, topic, buf, at, kind):
+        seg, problem = (self._from_cloud if kind == 'cloud' else self._from_markers)(topic, buf)
+        if seg is not None and not np.isfinite(seg.points).all():
+            seg, problem = None, 'points that are not finite (NaN or inf)'
+        if problem is not None:
+            self.rejections.reject(topic, f'rejected a {kind} frame ({len(buf)} bytes): '
                                    f'{problem}')
+            return
+        if seg is None:
             return
         with self._lock:
             self._segments[topic] = (seg, at)
@@ -194,13 +232,13 @@ class Feed:
         if fresh:
             problems.append(f'{fresh} messages rejected in the last window')
         if age > STALE_AFTER and last is not None:
-            problems.append(f'no segments for {age:.0f} s')
+            problems.append(f'no particles for {age:.0f} s')
         if self.failures.failing():
             problems.append('failing: ' + ', '.join(self.failures.failing()))
         if png_failed and not png_written:
             problems.append(f'no PNG written ({png_failed} failed)')
         level = 'warn' if problems else 'ok'
-        message = '; '.join(problems) or f'drawing {len(self.topics)} segment topic(s)'
+        message = '; '.join(problems) or f'drawing {len(self.topics)} particle topic(s)'
         values = [('frames_received', self.received), ('frames_decoded', self.frames),
                   ('rejected_frames', sum(rejected.values()))]
         values += [(f'rejected_frames[{t}]', n) for t, n in sorted(rejected.items())]
@@ -221,7 +259,7 @@ class Feed:
         if since <= (STALE_AFTER if last is not None else STARTUP_GRACE):
             if self._was_stale:
                 self._was_stale = False
-                self.info(f'segments arriving again on {", ".join(self.topics)}')
+                self.info(f'particles arriving again on {", ".join(self.topics)}')
             return 0.0
         self._was_stale = True
         if self.throttle('stale'):

@@ -21,9 +21,11 @@ import sys
 import time
 
 import numpy as np
+import pytest
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PointStamped
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from sensor_msgs.msg import PointCloud2
 from visualization_msgs.msg import MarkerArray
 
 from conftest import FIXTURES, REPO
@@ -114,7 +116,7 @@ def test_viewer_survives_a_killed_simulator_and_recovers(ros, tmp_path):
     start_sim(ros)
     c, d = frames.wait(live, 2, 'live frames from the new simulator', timeout=30)
     assert changed_pixels(c, d) > 20
-    assert 'segments arriving again' in log_of(viewer)
+    assert 'particles arriving again' in log_of(viewer)
     assert viewer.poll() is None
 
 
@@ -174,8 +176,8 @@ def test_restarted_subscribers_get_the_latched_markers_at_once(ros, tmp_path):
             assert size == len(got[topic]) and when < 10.0, (attempt, topic, when)
 
     # A viewer that joins now draws the scene and the curve in its first frames, although no
-    # segments arrive (its segment topic is unused).
-    start_viewer(ros, str(tmp_path), '-p', "segment_topics:=['no_segments_here']")
+    # particles arrive (its cloud topic is unused).
+    start_viewer(ros, str(tmp_path), '-p', "cloud_topics:=['no_cloud_here']")
     (first,) = Frames(ros, str(tmp_path)).wait(lambda img: lit(img) > 500, 1,
                                                'a viewer frame showing scene and curve')
 
@@ -227,17 +229,19 @@ def test_setpoint_storm_does_not_stall_the_simulator(ros):
     assert len(reborn) and np.allclose(reborn[:, :2], 0.5), reborn[:3]
 
 
-def test_viewer_rejects_malformed_segments_and_keeps_drawing(ros, tmp_path):
+@pytest.mark.parametrize('topic', ['particles/cloud', 'particles/segments'])
+def test_viewer_rejects_malformed_particles_and_keeps_drawing(ros, tmp_path, topic):
+    msgtype = PointCloud2 if topic.endswith('cloud') else MarkerArray
     start_sim(ros)
-    viewer = start_viewer(ros, str(tmp_path))
+    extra = [] if msgtype is PointCloud2 else ['-p', f'segment_topics:=[{topic}]']
+    viewer = start_viewer(ros, str(tmp_path), *extra)
     client = NodeClient(ros, 'viewer', viewer)
     frames = Frames(ros, str(tmp_path))
     frames.wait(live, 1, 'live viewer frames', timeout=30)
     good = []
-    ros.node.create_subscription(MarkerArray, 'particles/segments', good.append, RELIABLE,
-                                 raw=True)
+    ros.node.create_subscription(msgtype, topic, good.append, RELIABLE, raw=True)
     ros.spin_until(lambda: good, 10, 'a good frame to corrupt')
-    rogue = ros.node.create_publisher(MarkerArray, 'particles/segments', RELIABLE)
+    rogue = ros.node.create_publisher(msgtype, topic, RELIABLE)
     ros.spin_until(lambda: rogue.get_subscription_count() >= 2, 10, 'the viewer to match')
     frame = good[-1]
     bad = [b'\x00\x01\x00\x00' + b'\xff' * 64,          # absurd counts
@@ -245,28 +249,35 @@ def test_viewer_rejects_malformed_segments_and_keeps_drawing(ros, tmp_path):
            b'\x00\x00\x00\x00' + frame[4:],             # big-endian header
            bytes(np.random.default_rng(1).integers(0, 256, 4096, dtype=np.uint8))]
     sent = 0
-    end = time.monotonic() + 3.0
-    while time.monotonic() < end:
+    start = time.monotonic()
+
+    def warnings():
+        return [ln for ln in log_of(viewer).splitlines() if 'rejected a malformed' in ln]
+
+    # At least 3 s of them; longer on a loaded machine, until the viewer has decoded one (it
+    # decodes only the newest message each time its render loop takes a frame).
+    while time.monotonic() - start < 3.0 or (not warnings() and time.monotonic() - start < 20):
         rogue.publish(bad[sent % len(bad)])
         sent += 1
         ros.spin_for(0.01)
     ros.spin_for(0.5)
     assert viewer.poll() is None, log_of(viewer)
-    warnings = [ln for ln in log_of(viewer).splitlines() if 'rejected a malformed' in ln]
+    warnings = warnings()
     assert warnings, log_of(viewer)
-    assert len(warnings) <= 2, f'{len(warnings)} warnings for {sent} bad messages: unthrottled'
-    assert '[1 rejected on particles/segments since start' in warnings[0], warnings[0]
+    assert len(warnings) <= 1 + (time.monotonic() - start) // 5, \
+        f'{len(warnings)} warnings for {sent} bad messages: unthrottled'
+    assert f'[1 rejected on {topic} since start' in warnings[0], warnings[0]
     assert sent > 100
     # Every one the viewer judged is counted per topic in its /diagnostics (the newest bytes
     # win while the render loop is busy, so it judges fewer than were sent), and the next
     # warning, after the throttle, carries the count.
     _, values = client.latest()
-    judged = int(values['rejected_frames[particles/segments]'])
+    judged = int(values[f'rejected_frames[{topic}]'])
     assert 2 <= judged <= sent and int(values['rejected_frames']) == judged, values
     ros.spin_for(5.2)
 
     def counts_in_warnings():
-        return [int(n) for n in re.findall(r'\[(\d+) rejected on particles/segments since start',
+        return [int(n) for n in re.findall(rf'\[(\d+) rejected on {topic} since start',
                                            log_of(viewer))]
 
     end = time.monotonic() + 15

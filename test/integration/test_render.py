@@ -222,3 +222,66 @@ def test_cached_scene_follows_markers_camera_and_options(r):
     red = np.all(r.read_pixels() == (255, 0, 0), axis=2)
     (bx, _), (sx, _) = r.project(cam, [(0.8, 0, 1), (-1.2, 0, 1)])
     assert red[:, int(sx)].any() and not red[:, int(bx)].any()
+
+
+# --- the same state from either particle topic --------------------------------------------------
+
+def _both_topics(n=4000, steps=60, mode='speed', seed=5):
+    """The simulator's two frames of one state (through the node's own fill code), taken by a
+    viewer Feed as the bytes arrive: (segments from particles/segments, from particles/cloud,
+    the raw segments)."""
+    from particle_sim.core import colors
+    from particle_sim.core.sim_params import SimParams
+    from particle_sim.core.system import ParticleSystem
+    from particle_sim.simulation.outputs import CloudOutput, SegmentsOutput
+    from particle_sim.viewer.feed import Feed
+    from particle_sim.wire.cloud import CloudFrame
+    from particle_sim.wire.segment_frame import SegmentFrame
+
+    ps = ParticleSystem(n, SimParams(obstacle_centers=[[-1.2, 0, 1.6]], obstacle_radii=[0.55],
+                                     k1=30.0, k2=0.6), seed=seed, backend='numpy')
+    for _ in range(steps):
+        ps.step()
+    rows = colors.color_rows(mode, age=ps.age, life=ps.life, v=ps.v, m=ps.m, speed_scale=8.0)
+    sf, cf = SegmentFrame(n), CloudFrame(n)
+    sf.points[:] = ps.segments
+    SegmentsOutput(None, lambda: 1).fill(sf, ps, rows, (3, 4))
+    CloudOutput(None, lambda: 1).fill(cf, ps, rows, (3, 4))
+    feed = Feed(['particles/segments', 'particles/cloud'], warn=pytest.fail)
+    feed.on_segments('particles/segments', sf.buffer.tobytes())
+    a, _, _ = feed.take(-1)
+    feed = Feed(['particles/cloud'], warn=pytest.fail)
+    feed.on_cloud('particles/cloud', cf.buffer.tobytes())
+    b, _, _ = feed.take(-1)
+    return a, b, ps.segments.copy()
+
+
+@pytest.mark.parametrize('mode, blending', [('lines', True), ('lines', False),
+                                            ('billboards', True)])
+def test_the_same_state_draws_the_same_pixels_from_either_topic(gl, mode, blending, tmp_path):
+    from particle_sim.viewer.render.png import save_png
+
+    seg_view, cloud_view, raw = _both_topics()
+    rend = gl.Renderer(640, 360, gl.Options(background=BG, show_grid=False, blending=blending,
+                                            mode=mode, point_size=4.0))
+    cam = camera_at(target=(-0.5, 0, 1.4), distance=6.0)
+    imgs = []
+    for seg in (seg_view, cloud_view):
+        rend.set_segments(seg)
+        rend.render(cam)
+        imgs.append(rend.read_pixels())
+    save_png(str(tmp_path / f'segments_{mode}.png'), imgs[0])
+    save_png(str(tmp_path / f'cloud_{mode}.png'), imgs[1])
+    lit = not_bg(imgs[0]).sum()
+    assert lit > 5000, f'only {lit} lit pixels: the test scene shows too little'
+    assert np.array_equal(imgs[0], imgs[1]), \
+        f'{np.any(imgs[0] != imgs[1], axis=2).sum()} pixels differ'
+    # Not one empty picture twice: the exact segments, drawn unquantized, are close to it.
+    exact = g.Segments(raw.reshape(-1, 3).astype(np.float32), seg_view.colors)
+    rend.set_segments(exact)
+    rend.render(cam)
+    close = rend.read_pixels()
+    diff = np.abs(close.astype(int) - imgs[0]).max(axis=2)
+    print(f'{mode}: {lit} lit pixels; the unquantized segments change {(diff > 0).sum()} by '
+          f'1, {(diff > 1).sum()} by more, {(diff > 8).sum()} by more than 8 levels')
+    assert (diff > 8).sum() < 0.05 * lit  # short segments appear or vanish at a pixel

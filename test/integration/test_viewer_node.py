@@ -6,10 +6,10 @@ import subprocess
 from rclpy.parameter import Parameter
 from rclpy.parameter_client import AsyncParameterClient
 from rclpy.qos import QoSProfile, ReliabilityPolicy
-from visualization_msgs.msg import MarkerArray
+from sensor_msgs.msg import PointCloud2
 
 from conftest import BIN, wait_for
-from particle_sim.wire.markers import encode_segments
+from particle_sim.wire.cloud import CloudFrame
 
 
 def test_parameters_garbage_and_no_data(ros, tmp_path):
@@ -36,11 +36,11 @@ def test_parameters_garbage_and_no_data(ros, tmp_path):
     assert set_one('render_mode', 'billboards').successful
     assert set_one('background', '#203040').successful
 
-    # Garbage on the segments topic: rejected with a warning, and the node carries on.
-    pub = ros.node.create_publisher(MarkerArray, f'{ns}/particles/segments',
+    # Garbage on the cloud topic: rejected with a warning, and the node carries on.
+    pub = ros.node.create_publisher(PointCloud2, f'{ns}/particles/cloud',
                                     QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE))
     ros.spin_until(lambda: pub.get_subscription_count() > 0, 20.0, 'the viewer subscription')
-    good = encode_segments(np.zeros((3, 2, 3)), np.ones((3, 2, 4), np.float32))
+    good = CloudFrame(3).buffer.tobytes()
     for _ in range(5):
         pub.publish(good[:-9])
         ros.spin_for(0.05)

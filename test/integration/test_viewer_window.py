@@ -91,7 +91,8 @@ def test_window_with_panel_draws_frames_and_saves_screenshots(ros, display, tmp_
     ns = f'/window_test_{os.getpid()}'  # our own names, whatever else shares the domain
     viewer = ros.start('viewer', '--ros-args', '-r', f'__ns:={ns}', '-p', 'record_window:=true',
                        '-p', 'frame_interval:=0.4', '-p', f'output_dir:={out}',
-                       '-p', 'width:=800', '-p', 'height:=500', '-p', 'duration:=30.0', env=env)
+                       '-p', 'width:=800', '-p', 'height:=500', '-p', 'duration:=30.0',
+                       '-p', 'segment_topics:=[particles/segments]', env=env)
     pub = ros.node.create_publisher(MarkerArray, f'{ns}/particles/segments',
                                     QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE))
     ros.spin_until(lambda: pub.get_subscription_count() > 0 or viewer.poll() is not None, 30.0,

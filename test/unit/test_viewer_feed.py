@@ -181,3 +181,37 @@ def test_segment_frames_that_cannot_be_drawn_are_counted_per_topic(feed):
     assert level == 'warn' and values['rejected_frames'] == 4
     assert values['rejected_frames[a/segments]'] == 3
     assert feed.status()[0] == 'ok'  # a new window without rejections
+
+
+def cloud_bytes(n, x=0.0, frame_id='map', disp_mm=(0, 0, 0)):
+    from particle_sim.wire.cloud import CloudFrame
+
+    f = CloudFrame(n, frame_id)
+    f.head[:, 0] = x + np.arange(n)
+    f.disp[:] = disp_mm
+    f.rgb[:] = 0xFFFF0000  # red
+    return f.buffer.tobytes()
+
+
+def test_clouds_and_segments_are_drawn_together_and_clouds_rejected_like_segments():
+    logs = []
+    f = Feed(['a/cloud', 'b/segments'], warn=lambda m: logs.append(m), info=lambda m: None,
+             clock=Clock(), threaded_layers=False)
+    f.on_cloud('a/cloud', cloud_bytes(3, disp_mm=(500, 0, 0)))
+    f.on_segments('b/segments', segments_bytes(2, x=100))
+    seg, version, _ = f.take(-1)
+    assert seg.count == 5  # the cloud's three first, in topic order, then the segments
+    np.testing.assert_allclose(seg.points[0:6:2, 0], [-0.5, 0.5, 1.5], atol=1e-6)  # starts
+    np.testing.assert_array_equal(seg.points[1:6:2, 0], [0, 1, 2])  # heads
+    np.testing.assert_array_equal(seg.colors[1], [1, 0, 0, 1])  # the packed head colour
+    np.testing.assert_allclose(seg.colors[0], [89 / 255, 0, 0, 38 / 255], atol=1e-7)  # tail
+    bad = [cloud_bytes(3)[:-30], b'\x00\x01\x00\x00' + b'\xff' * 40,
+           cloud_bytes(2, frame_id='odom')]
+    nan = bytearray(cloud_bytes(2))
+    nan[-1 - 44:-1 - 40] = np.float32(np.nan).tobytes()  # x of the first point
+    for buf in bad + [bytes(nan)]:
+        f.take(version)  # the loop took the last frame: the next is decoded at once
+        f.on_cloud('a/cloud', buf)
+    assert f.rejections.counts() == {'a/cloud': 4}
+    assert any('rejected a malformed PointCloud2' in m for m in logs)
+    assert f.take(version)[0] is None, 'the last good frame stays'

@@ -14,6 +14,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from particle_sim.core.colors import TAIL_ALPHA, TAIL_RGB
+from particle_sim.core.quantize import quantize, starts
+from particle_sim.wire import cloud as pc2
 from particle_sim.wire.markers import (  # the Marker type and action constants, defined once
     ARROW,
     CUBE,
@@ -221,8 +224,10 @@ def build_drawlist(markers):
     return dl
 
 
-def segments_from_markers(markers):
-    """The particles: every LINE_LIST marker's point pairs, in id order, as :class:`Segments`."""
+def segments_from_markers(markers, canonical=False):
+    """The particles: every LINE_LIST marker's point pairs, in id order, as :class:`Segments`.
+
+    ``canonical`` draws them as the cloud would carry them (:func:`canonical_segments`)."""
     lists = sorted((m for m in markers if int(m.type) == LINE_LIST), key=lambda m: int(m.id))
     parts = []
     for m in lists:
@@ -232,9 +237,104 @@ def segments_from_markers(markers):
         if not n:
             continue
         pts = pts[:n] if _is_identity(rot, pos) else _to_frame(pts[:n], rot, pos)
-        parts.append(Segments(np.ascontiguousarray(pts, np.float32),
-                              np.ascontiguousarray(_point_colors(m, len(pts))[:n], np.float32)))
+        cols = _point_colors(m, len(pts))[:n]
+        if canonical:
+            parts.append(canonical_segments(pts, cols))
+        else:
+            parts.append(Segments(np.ascontiguousarray(pts, np.float32),
+                                  np.ascontiguousarray(cols, np.float32)))
     return Segments.concat(parts)
+
+
+# --- one picture from either particle topic ---------------------------------------------------
+#
+# particles/segments carries float64 ends and float RGBA; particles/cloud float32 heads, 1 mm
+# displacements and 8-bit colours. The viewer draws both at the cloud's precision, so the same
+# state gives the same pixels from either topic (at 1 mm and 1/255 nobody sees the
+# difference): heads in float32, starts from the quantized displacement (core/quantize.py),
+# colours on the 8-bit grid; a tail coloured by the simulator's motion-blur rule (head x
+# TAIL_RGB, alpha TAIL_ALPHA) gets that rule applied to the 8-bit head, as the cloud's does.
+
+_TAIL_ALPHA8 = float(np.rint(TAIL_ALPHA * 255.0))
+
+
+def _from_8bit(c8):
+    """8-bit channel values (any numeric dtype) to float32 in [0, 1]."""
+    return np.asarray(c8, np.float32) / np.float32(255.0)
+
+
+def _to_8bit(c):
+    return np.rint(np.clip(np.asarray(c, np.float64), 0.0, 1.0) * 255.0)
+
+
+def _pair_colors(head8, tail8, tail_alpha8, head_alpha8):
+    """(2N, 4) float32 colours, tail then head per particle, from 8-bit channels."""
+    n = len(head8)
+    cols = np.empty((n, 2, 4), np.float32)
+    cols[:, 1, :3] = _from_8bit(head8)
+    cols[:, 1, 3] = _from_8bit(head_alpha8)
+    cols[:, 0, :3] = _from_8bit(tail8)
+    cols[:, 0, 3] = _from_8bit(tail_alpha8)
+    return cols.reshape(2 * n, 4)
+
+
+def _tail_rule(head8):
+    """The motion-blur tail's 8-bit RGB from the 8-bit head RGB."""
+    return np.rint(np.asarray(head8, np.float64) * TAIL_RGB)
+
+
+def _pair_points(head, disp):
+    n = len(head)
+    pts = np.empty((n, 2, 3), np.float32)
+    pts[:, 1] = head
+    pts[:, 0] = starts(head, disp)
+    return pts.reshape(2 * n, 3)
+
+
+def canonical_segments(points, colors):
+    """:class:`Segments` for LINE_LIST ``points`` (2N, 3) [m] (float64 as sent) and ``colors``
+    (2N, 4), at the cloud's precision (see above)."""
+    seg = np.asarray(points, np.float64).reshape(-1, 2, 3)
+    cols = np.asarray(colors, np.float32).reshape(-1, 2, 4)
+    head, disp, _ = quantize(seg)
+    tail_c, head_c = cols[:, 0], cols[:, 1]
+    head8 = _to_8bit(head_c[:, :3])
+    # Tails that follow the simulator's rule (bit for bit, as core/colors.py makes them).
+    rule = (np.all(tail_c[:, :3] == head_c[:, :3] * np.float32(TAIL_RGB), axis=1)
+            & (tail_c[:, 3] == np.float32(TAIL_ALPHA)))
+    tail8 = np.where(rule[:, None], _tail_rule(head8), _to_8bit(tail_c[:, :3]))
+    tail_a8 = np.where(rule, _TAIL_ALPHA8, _to_8bit(tail_c[:, 3]))
+    return Segments(_pair_points(head, disp),
+                    _pair_colors(head8, tail8, tail_a8, _to_8bit(head_c[:, 3])))
+
+
+def segments_from_cloud(c):
+    """:class:`Segments` from a decoded PointCloud2 (:class:`~particle_sim.wire.cloud.CloudData`)
+    read over its field table, the way RViz reads one: ``x, y, z`` (needed), a packed colour
+    ``rgb`` or ``rgba`` (bytes B, G, R, A; none: white), ``dx_mm, dy_mm, dz_mm`` (none: zero
+    length). ValueError when x, y or z is missing."""
+    xyz = [pc2.field(c, k) for k in 'xyz']
+    if any(a is None or a.ndim != 1 for a in xyz):
+        raise ValueError(f'PointCloud2 needs x, y and z fields, has {", ".join(c.field_order)}')
+    n = c.count
+    head = np.empty((n, 3), np.float32)
+    for k, a in enumerate(xyz):
+        head[:, k] = a
+    d = [pc2.field(c, f'd{k}_mm') for k in 'xyz']
+    disp = np.zeros((n, 3), np.float32)
+    if all(a is not None and a.ndim == 1 for a in d):
+        for k, a in enumerate(d):
+            disp[:, k] = a
+    name = 'rgba' if 'rgba' in c.fields else 'rgb'
+    v = pc2.field(c, name, as_uint32=True)  # a packed colour, whatever its declared type
+    if v is not None and v.ndim == 1:
+        head8 = np.stack([(v >> 16) & 0xFF, (v >> 8) & 0xFF, v & 0xFF], axis=1)
+        alpha8 = (v >> 24) & 0xFF if name == 'rgba' else np.full(n, 255.0)
+    else:
+        head8, alpha8 = np.full((n, 3), 255.0), np.full(n, 255.0)
+    tail_alpha = np.full(n, _TAIL_ALPHA8)
+    return Segments(_pair_points(head, disp),
+                    _pair_colors(head8, _tail_rule(head8), tail_alpha, alpha8))
 
 
 class MarkerStore:
