@@ -232,7 +232,7 @@ def plan(o: Options, environ: Mapping[str, str],
         headless = (not has_display(environ)) if o.headless is None else o.headless
         viewer: Dict[str, Any] = {'headless': headless}
         if o.shards > 1:
-            viewer['segment_topics'] = sharding.segment_topics(o.shards)
+            viewer['cloud_topics'] = sharding.cloud_topics(o.shards)
             viewer['simulator_node'] = sharding.simulator_node(0)
         viewer.update(viewer_parameters or {})
         nodes.append(NodePlan('viewer', 'viewer', 'viewer', parameters=viewer))

@@ -4,13 +4,14 @@ from typing import List, Tuple
 
 from particle_sim.ros.spec import Spec
 
+# The cloud carries the particles at 22 B each; particles/segments (80 B) is recorded by name.
 DEFAULT_TOPICS: List[str] = ['setpoints/emitter', 'setpoints/attractor', 'setpoints/mass',
-                             'particles/segments', 'scene/markers', 'curve/markers']
+                             'particles/cloud', 'scene/markers', 'curve/markers']
 
 SPECS: Tuple[Spec, ...] = (
     Spec('topics', 'string[]', DEFAULT_TOPICS,
          'Topics to record; relative names resolve in the node namespace. Sharded '
-         'simulators: list each shard, e.g. /shard0/particles/segments.',
+         'simulators: list each shard, e.g. /shard0/particles/cloud.',
          read_only=True, name_kind='topic'),
     Spec('topic_types', 'string[]', [], "The type to record on topics the package does not "
          "publish, as 'TOPIC=pkg/msg/Type' (e.g. '/cmd=std_msgs/msg/String'); a listed "
@@ -24,7 +25,7 @@ SPECS: Tuple[Spec, ...] = (
     Spec('compression', str, 'none', 'zstd compresses MCAP chunks of small messages '
          '(all messages for sqlite3); see compress_large.', choices=('none', 'zstd'),
          read_only=True),
-    Spec('compress_large', bool, False, 'Also zstd the big messages (particles/segments);'
+    Spec('compress_large', bool, False, 'Also zstd the big messages (particles/cloud);'
          ' zstd keeps up only below about 50 MB/s on 2 cores.', read_only=True),
     Spec('chunk_size', int, 1 << 20, 'Small messages are batched into MCAP chunks of '
          'about this size; a message this big or bigger is a chunk of its own.',

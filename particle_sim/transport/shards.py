@@ -3,7 +3,7 @@
 The one description of the layout: ``particle_sim/ros/launch_plan.py`` builds the shards'
 node plans from it for the launch file, the ``demo`` and the shard benchmark. Particles never
 interact, so shard i runs in ``/shard<i>`` with its own seed; the setpoints and the scene stay
-global by remapping, and the viewer draws the union of the shards' segment topics (its panel
+global by remapping, and the viewer draws the union of the shards' cloud topics (its panel
 sets shard 0's parameters).
 """
 
@@ -29,8 +29,17 @@ def shares(total: int, shards: int) -> List[int]:
     return [max(1, base + (i < extra)) for i in range(shards)]
 
 
+def topics(shards: int, name: str) -> List[str]:
+    """Every shard's ``name`` (``particles/cloud``, ``particles/segments``), absolute."""
+    return [f'/{namespace(i)}/{name}' for i in range(shards)]
+
+
 def segment_topics(shards: int) -> List[str]:
-    return [f'/{namespace(i)}/particles/segments' for i in range(shards)]
+    return topics(shards, 'particles/segments')
+
+
+def cloud_topics(shards: int) -> List[str]:
+    return topics(shards, 'particles/cloud')
 
 
 def simulator_node(i: int) -> str:

@@ -10,6 +10,7 @@ from typing import Dict, Optional
 
 TYPES: Dict[str, str] = {
     'particles/segments': 'visualization_msgs/msg/MarkerArray',
+    'particles/cloud': 'sensor_msgs/msg/PointCloud2',
     'scene/markers': 'visualization_msgs/msg/MarkerArray',
     'curve/markers': 'visualization_msgs/msg/MarkerArray',
     'setpoints/emitter': 'geometry_msgs/msg/PointStamped',

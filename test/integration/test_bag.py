@@ -31,6 +31,7 @@ PYTHON = os.path.join(BIN, 'python')
 TYPES = get_typestore(Stores.ROS2_JAZZY)
 FLOAT64 = 'std_msgs/msg/Float64'
 MARKERS = 'visualization_msgs/msg/MarkerArray'
+CLOUD = 'sensor_msgs/msg/PointCloud2'
 
 
 def same_payload(received, sent):
@@ -253,7 +254,7 @@ def _subs_on(ros, topics):
     return all(ros.node.count_subscribers(t) >= 1 for t in topics)
 
 
-LIVE_TOPICS = ['/particles/segments', '/setpoints/emitter', '/setpoints/mass', '/scene/markers']
+LIVE_TOPICS = ['/particles/cloud', '/setpoints/emitter', '/setpoints/mass', '/scene/markers']
 
 
 def test_record_live_publisher_byte_for_byte(ros, tmp_path):
@@ -274,19 +275,19 @@ def test_record_live_publisher_byte_for_byte(ros, tmp_path):
     published = by_topic([('/' + t, d) for t, _w, d in read_log(log)])
     recorded = by_topic(mcap_messages(bag))
     assert set(recorded) == set(LIVE_TOPICS)
-    assert len(published['/particles/segments']) >= 40
+    assert len(published['/particles/cloud']) >= 40
     for topic in LIVE_TOPICS:
         assert same_payloads(recorded[topic], published[topic]), topic
-    assert len(recorded['/particles/segments'][0]) > 20000 * 24
+    assert len(recorded['/particles/cloud'][0]) > 20000 * 22
 
     with Reader(bag) as r:
         conns = {c.topic: c for c in r.connections}
     scene = conns['/scene/markers'].ext.offered_qos_profiles
     assert scene and all(q.durability.name == 'TRANSIENT_LOCAL' for q in scene)
-    seg = conns['/particles/segments'].ext.offered_qos_profiles
+    seg = conns['/particles/cloud'].ext.offered_qos_profiles
     assert seg and all(q.durability.name == 'VOLATILE' for q in seg)
     assert conns['/setpoints/mass'].digest == TYPES.hash_rihs01(FLOAT64)
-    assert conns['/particles/segments'].digest == TYPES.hash_rihs01(MARKERS)
+    assert conns['/particles/cloud'].digest == TYPES.hash_rihs01(CLOUD)
     keys = {kv.key for d in diags for s in d.status for kv in s.values}
     assert {'messages_written', 'mb_written', 'queue_depth'} <= keys
 
@@ -410,7 +411,7 @@ def test_sigkill_then_recover_loses_at_most_the_last_second(ros, tmp_path):
     sent = defaultdict(list)
     for t, wall, data in read_log(log):
         sent['/' + t].append((wall, data))
-    for topic in ('/particles/segments', '/setpoints/emitter', '/setpoints/mass'):
+    for topic in ('/particles/cloud', '/setpoints/emitter', '/setpoints/mass'):
         got = recorded[topic]
         assert got, topic
         # What was recorded is exactly what was sent, from some first message on (DDS
@@ -425,7 +426,7 @@ def test_sigkill_then_recover_loses_at_most_the_last_second(ros, tmp_path):
     meta = yaml.safe_load(open(os.path.join(bag, 'metadata.yaml')))['rosbag2_bagfile_information']
     counts = {t['topic_metadata']['name']: t['message_count']
               for t in meta['topics_with_message_count']}
-    assert counts['/particles/segments'] == len(recorded['/particles/segments'])
+    assert counts['/particles/cloud'] == len(recorded['/particles/cloud'])
     with Reader(bag) as r:
         assert r.message_count == sum(len(v) for v in recorded.values())
 

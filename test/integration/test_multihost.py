@@ -1,7 +1,8 @@
 """Two hosts on one machine: network namespaces joined by a veth pair (root only).
 
 Host A (192.0.2.1) runs ``simulator`` and ``curve_animator``; host B (192.0.2.2) runs a
-headless ``viewer`` and a parameter client (test/fixtures/multihost_client.py). B's processes
+headless ``viewer`` (drawing ``particles/cloud``, its default) and a parameter client
+(test/fixtures/multihost_client.py) that takes both particle topics. B's processes
 share a private mount namespace with their own tmpfs ``/dev/shm``, so Fast DDS cannot hand
 samples over through shared memory: whatever B receives crossed the veth, and the veth's byte
 counter is checked to prove it. Discovery is multicast (``ROS_AUTOMATIC_DISCOVERY_RANGE=SUBNET``, a
@@ -203,10 +204,21 @@ def test_segments_cross_the_veth_at_a_stated_rate(run):
     assert run['rx_delta'] >= c['window_bytes'] > 0
 
 
+def test_the_cloud_crosses_the_veth_at_a_stated_rate(run):
+    c = run['client']
+    print(f"\nB receives the cloud at {c['cloud_rate_hz']:.1f} Hz, "
+          f"{c['cloud_window_bytes'] / c['cloud_window_frames']:.0f}-byte frames")
+    assert c['cloud_rate_hz'] >= MIN_RATE
+    assert c['cloud_particles_before'] == PARTICLES
+    assert c['cloud_window_bytes'] / c['cloud_window_frames'] < 22 * PARTICLES + 400
+    assert run['rx_delta'] >= c['window_bytes'] + c['cloud_window_bytes']
+
+
 def test_parameter_set_from_b_changes_the_simulator_on_a(run):
     c = run['client']
     assert c['set_ok'], c['set_reason']
     assert c['points_after'] == 2 * NEW_PARTICLES
+    assert c['cloud_particles_after'] == NEW_PARTICLES
 
 
 def test_b_sees_the_setpoints(run):

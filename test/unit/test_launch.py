@@ -50,7 +50,8 @@ def test_shards_get_namespaces_seeds_global_setpoints_and_all_the_particles():
     for s in sims:
         assert dict(s.remappings) == {t: '/' + t for t in SHARED}
     v = nodes['viewer'].parameters
-    assert v['segment_topics'] == [f'/shard{i}/particles/segments' for i in range(3)]
+    assert v['cloud_topics'] == [f'/shard{i}/particles/cloud' for i in range(3)]
+    assert 'segment_topics' not in v  # the viewer draws the clouds
     assert v['simulator_node'] == '/shard0/simulator'
     assert v['headless'] is True  # no display in this environment dict
 
@@ -288,14 +289,19 @@ def test_launch_description_with_launch_installed():
                                                   'viewer']
 
 
-def test_rviz_config_shows_the_three_marker_topics_in_map():
+def test_rviz_config_shows_the_cloud_and_the_marker_topics_in_map():
     cfg = yaml.safe_load(open(os.path.join(REPO, 'config', 'particles.rviz')))
     vm = cfg['Visualization Manager']
     assert vm['Global Options']['Fixed Frame'] == 'map'
-    topics = {d['Topic']['Value']: d['Topic']['Durability Policy'] for d in vm['Displays']
-              if d['Class'] == 'rviz_default_plugins/MarkerArray'}
-    assert topics == {'/particles/segments': 'Volatile', '/scene/markers': 'Transient Local',
-                      '/curve/markers': 'Transient Local'}
+    displays = vm['Displays']
+    topics = {d['Topic']['Value']: (d['Topic']['Durability Policy'], d['Enabled'])
+              for d in displays if d['Class'] == 'rviz_default_plugins/MarkerArray'}
+    assert topics == {'/particles/segments': ('Volatile', False),
+                      '/scene/markers': ('Transient Local', True),
+                      '/curve/markers': ('Transient Local', True)}
+    (cloud,) = [d for d in displays if d['Class'] == 'rviz_default_plugins/PointCloud2']
+    assert cloud['Topic']['Value'] == '/particles/cloud' and cloud['Enabled']
+    assert cloud['Color Transformer'] == 'RGB8'  # the packed rgb field, as RViz reads it
 
 
 def test_params_file_has_a_section_per_node_with_comments():
