@@ -101,11 +101,45 @@ def color_value(mode: str, age: Optional[ArrayLike] = None, life: Optional[Array
     raise ValueError(f"unknown color_mode '{mode}'; use one of {', '.join(COLOR_MODES)}")
 
 
-def color_rows(mode: str, **values: Any) -> Optional[np.ndarray]:
+def color_rows(mode: str, out: Optional[np.ndarray] = None, use_numba: bool = False,
+               **values: Any) -> Optional[np.ndarray]:
     """Ramp rows (N,) intp for ``mode`` (``values`` as for :func:`color_value`); None for
-    ``uniform``."""
-    t = color_value(mode, **values)
-    return None if t is None else lut_index(t)
+    ``uniform``. ``use_numba`` takes the one-pass kernel where numba is installed (the same
+    rows), writing into ``out`` (N,) intp when its size fits."""
+    kernel = _rows_kernel() if use_numba and mode in _KERNEL_MODES else None
+    if kernel is None:
+        t = color_value(mode, **values)
+        return None if t is None else lut_index(t)
+    age, life, v, m = (values.get(k) for k in ('age', 'life', 'v', 'm'))
+    given = next(a for a in (age, v, m) if a is not None)
+    n = len(given)
+    if out is None or out.shape != (n,) or out.dtype != np.intp:
+        out = np.empty(n, np.intp)
+    lo, hi = values.get('mass_range', (0.7, 1.3))
+    none = np.zeros(0)
+    kernel(_KERNEL_MODES[mode], none if age is None else np.asarray(age),
+           none if life is None else np.asarray(life),
+           np.zeros((0, 3)) if v is None else np.asarray(v), none if m is None else np.asarray(m),
+           np.float32(values.get('speed_scale', 8.0)), np.float32(lo),
+           np.float32(max(hi - lo, 1e-9)), np.float32(LUT_SIZE - 1), out)
+    return out
+
+
+_KERNEL_MODES = {'age': 0, 'speed': 1, 'mass': 2}  # colors_numba.AGE, SPEED, MASS
+_ROWS: Any = None
+
+
+def _rows_kernel() -> Any:
+    """The numba rows kernel, or None without numba (looked up once)."""
+    global _ROWS
+    if _ROWS is None:
+        try:
+            from particle_sim.core import colors_numba
+        except ImportError:
+            _ROWS = False
+        else:
+            _ROWS = colors_numba.rows
+    return _ROWS or None
 
 
 def colors_from_rows(rows: Optional[np.ndarray], n: int,

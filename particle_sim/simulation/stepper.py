@@ -75,6 +75,7 @@ class Stepper:
         # the node's sender threads report their publish outcomes into the same counts
         self.failures = failures or Failures(log_error, log_info or log_error)
         self._scratch: Optional[np.ndarray] = None  # segments when no segments frame is built
+        self._rows: Optional[np.ndarray] = None  # the step's colour ramp rows, reused
         self.window = stats.Window()
         self.dropped_total = 0
         self.steps_total = 0
@@ -245,8 +246,9 @@ class Stepper:
         ps = self.system
         p = ps.params
         try:
-            rows = color_rows(
-                color_mode, age=ps.age, life=ps.life, v=ps.v, m=ps.m, speed_scale=SPEED_SCALE,
+            rows = self._rows = color_rows(
+                color_mode, out=self._rows, use_numba=ps.backend == 'numba', age=ps.age,
+                life=ps.life, v=ps.v, m=ps.m, speed_scale=SPEED_SCALE,
                 mass_range=(p.mass_mean - p.mass_spread, p.mass_mean + p.mass_spread))
         except Exception as e:  # noqa: BLE001 - counted for every topic waiting for it
             for out, frame in frames.items():

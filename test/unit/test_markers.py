@@ -9,6 +9,7 @@ from std_msgs.msg import ColorRGBA, Float64
 from visualization_msgs.msg import Marker, MarkerArray, UVCoordinate
 
 from particle_sim.core import colors as pc
+from particle_sim.core.backend import numba_available
 from particle_sim.wire import markers as mk
 from particle_sim.wire.setpoints import parse_float64, parse_point_stamped
 
@@ -259,3 +260,24 @@ def test_color_ramp_follows_the_value():
     np.testing.assert_allclose(heavy[:, 1, :3], pc.ramp([0.0, 1.0]))
     uni = pc.segment_colors('uniform', 2)
     np.testing.assert_allclose(uni[:, 1, :3], [pc.UNIFORM_RGB] * 2)
+
+
+@pytest.mark.skipif(not numba_available(), reason='numba is not installed')
+@pytest.mark.parametrize('mode', ['age', 'speed', 'mass'])
+def test_numba_color_rows_equal_the_numpy_reference(mode):
+    n = 200_000
+    rng = np.random.default_rng(5)
+    life = rng.integers(0, 500, n).astype(np.int32)
+    vals = dict(age=rng.integers(0, 500, n).astype(np.int32), life=life,
+                v=(rng.normal(0, 4, (3, n))).T, m=rng.uniform(0.5, 1.5, n), speed_scale=8.0,
+                mass_range=(0.7, 1.3))
+    vals['v'][:3] = [np.nan, np.inf, -np.inf]  # clipped as the reference clips them
+    vals['m'][:2] = [np.nan, np.inf]
+    life[:5] = 0
+    ref = pc.color_rows(mode, **vals)
+    out = np.full(n, -1, np.intp)
+    fast = pc.color_rows(mode, out=out, use_numba=True, **vals)
+    assert fast is out  # written in place
+    np.testing.assert_array_equal(fast, ref)
+    assert ref.min() >= 0 and ref.max() <= pc.LUT_SIZE - 1 and len(np.unique(ref)) > 100
+    assert pc.color_rows('uniform', out=out, use_numba=True) is None
