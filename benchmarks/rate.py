@@ -37,14 +37,39 @@ def _setup_env(config):
     from particle_sim.transport.malloc_tuning import keep_frame_buffers
 
     keep_frame_buffers()  # as every node does (node_main.run)
-    if config in ('xml', 'xml_async'):
+    if config in ('xml', 'xml_async', 'xml_reader'):
         from particle_sim.transport.dds import apply_fastdds_profile
 
-        apply_fastdds_profile()
+        # xml_reader: the profile of the nodes that receive frames (viewer, recorder)
+        apply_fastdds_profile(role='reader' if config == 'xml_reader' else 'large')
         if config == 'xml_async':
             os.environ['RMW_FASTRTPS_PUBLICATION_MODE'] = 'ASYNCHRONOUS'
     elif config == 'large_data':
         os.environ['FASTDDS_BUILTIN_TRANSPORTS'] = 'LARGE_DATA'
+
+
+def _stamp_decoder(topic):
+    """(message type, bytes -> (stamp sec, nanosec)) for a particle topic, decoding the whole
+    frame as the viewer does: ``particles/cloud`` (PointCloud2) or a MarkerArray topic."""
+    if topic.endswith('cloud'):
+        from sensor_msgs.msg import PointCloud2
+
+        from particle_sim.wire.cloud import decode_cloud
+
+        def cloud_stamp(buf):
+            c = decode_cloud(buf)
+            return c.stamp_sec, c.stamp_nanosec
+
+        return PointCloud2, cloud_stamp
+    from visualization_msgs.msg import MarkerArray
+
+    from particle_sim.wire.markers import decode_marker_array
+
+    def markers_stamp(buf):
+        m = decode_marker_array(buf)[0]
+        return m.stamp_sec, m.stamp_nanosec
+
+    return MarkerArray, markers_stamp
 
 
 def role_count(args):
@@ -52,20 +77,19 @@ def role_count(args):
     _setup_env(args.config)
     import rclpy
     from diagnostic_msgs.msg import DiagnosticArray
-    from visualization_msgs.msg import MarkerArray
 
     from particle_sim.transport import qos
-    from particle_sim.wire.markers import decode_marker_array
 
     rclpy.init()
     node = rclpy.create_node('bench_counter')
     stamps = []
+    msgtype, stamp_of = _stamp_decoder(args.topic)
 
     def on_msg(buf):
-        m = decode_marker_array(buf)[0]
-        stamps.append((time.monotonic(), m.stamp_sec, m.stamp_nanosec, len(buf)))
+        sec, nsec = stamp_of(buf)
+        stamps.append((time.monotonic(), sec, nsec, len(buf)))
 
-    node.create_subscription(MarkerArray, TOPIC, on_msg, qos.keep_last(args.depth), raw=True)
+    node.create_subscription(msgtype, args.topic, on_msg, qos.keep_last(args.depth), raw=True)
     diag = {}
     rates = []
 
@@ -211,11 +235,12 @@ def _env(domain):
     return env
 
 
-def _counter(domain, config, seconds, timeout, depth=1):
-    p = subprocess.Popen([sys.executable, '-m', 'benchmarks.rate', 'count',
+def _counter(domain, config, seconds, timeout, depth=1, topic=TOPIC, prefix=(), env=None):
+    """A ``count`` process (``prefix`` runs it elsewhere, e.g. in a network namespace)."""
+    p = subprocess.Popen([*prefix, sys.executable, '-m', 'benchmarks.rate', 'count',
                           '--config', config, '--seconds', str(seconds),
-                          '--timeout', str(timeout), '--depth', str(depth)],
-                         env=_env(domain), stdout=subprocess.PIPE, text=True, cwd=REPO)
+                          '--timeout', str(timeout), '--depth', str(depth), '--topic', topic],
+                         env=env or _env(domain), stdout=subprocess.PIPE, text=True, cwd=REPO)
     assert p.stdout.readline().strip() == 'ready'
     return p
 
@@ -294,6 +319,7 @@ def main(argv=None):
     c.add_argument('--seconds', type=float, default=5.0)
     c.add_argument('--timeout', type=float, default=60.0)
     c.add_argument('--depth', type=int, default=1, help='reader queue depth (keep-last)')
+    c.add_argument('--topic', default=TOPIC, help='particles/segments or particles/cloud')
     b = sub.add_parser('blast')
     b.add_argument('--config', default='xml')
     b.add_argument('--mb', type=float, default=8.0)
