@@ -59,6 +59,8 @@ class Feed:
         self._seg_version = 0
         self.started = clock()
         self.last_segments = None  # receive time of the newest decoded segments
+        self.newest_stamp = None  # header stamp [s] of the frame decoded last, any topic
+        self._stamp = None  # the stamp of the frame being decoded (ROS thread)
         self.frames = 0
         self._rejected_seen = {}   # rejections at the last status(), for the window's count
         self._was_stale = False
@@ -151,6 +153,7 @@ class Feed:
         c = self._decode(topic, buf, decode_cloud, 'PointCloud2')
         if c is None:
             return None, None  # rejected already
+        self._stamp = c.stamp_sec + 1e-9 * c.stamp_nanosec
         if not self._frame_ok(c.frame_id):
             return None, f'the cloud is in frame {shorten(c.frame_id, 40)!r}, not the fixed ' \
                 f'frame {self.fixed_frame!r}'
@@ -165,6 +168,8 @@ class Feed:
         if markers is None:
             return None, None
         kept = self._in_frame(topic, markers)
+        if kept:
+            self._stamp = kept[0].stamp_sec + 1e-9 * kept[0].stamp_nanosec
         problem = self._segments_problem(markers, kept)
         if problem is not None:
             return None, problem
@@ -174,6 +179,7 @@ class Feed:
             return None, str(e)
 
     def _decode_particles(self, topic, buf, at, kind):
+        self._stamp = None
         seg, problem = (self._from_cloud if kind == 'cloud' else self._from_markers)(topic, buf)
         if seg is not None and not np.isfinite(seg.points).all():
             seg, problem = None, 'points that are not finite (NaN or inf)'
@@ -188,6 +194,8 @@ class Feed:
             self._undrawn.add(topic)
             self._seg_version += 1
             self.last_segments = max(at, self.last_segments or at)
+            if self._stamp is not None:
+                self.newest_stamp = self._stamp
             self.frames += 1
 
     def on_scene(self, buf, topic='scene/markers'):
@@ -243,7 +251,9 @@ class Feed:
                   ('rejected_frames', sum(rejected.values()))]
         values += [(f'rejected_frames[{t}]', n) for t, n in sorted(rejected.items())]
         values += [('layers_built', self.layers.built), ('layer_failures', self.failures.total),
-                   ('segments_age_s', f'{age:.2f}'), ('png_written', png_written),
+                   ('segments_age_s', f'{age:.2f}'),
+                   ('particles_stamp', '' if self.newest_stamp is None else
+                    f'{self.newest_stamp:.6f}'), ('png_written', png_written),
                    ('png_failed', png_failed), ('output_dir', output_dir)]
         return level, message, values
 

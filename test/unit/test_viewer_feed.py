@@ -215,3 +215,20 @@ def test_clouds_and_segments_are_drawn_together_and_clouds_rejected_like_segment
     assert f.rejections.counts() == {'a/cloud': 4}
     assert any('rejected a malformed PointCloud2' in m for m in logs)
     assert f.take(version)[0] is None, 'the last good frame stays'
+
+
+def test_diagnostics_give_the_stamp_of_the_frame_decoded_last(feed):
+    from particle_sim.wire.cloud import CloudFrame
+
+    assert dict(feed.status()[2])['particles_stamp'] == ''
+    seg = np.zeros((2, 2, 3))
+    colors = np.ones((2, 2, 4), np.float32)
+    feed.on_segments('a/segments', encode_segments(seg, colors, stamp=(7, 250_000_000)))
+    assert dict(feed.status()[2])['particles_stamp'] == '7.250000'
+    c = CloudFrame(2)
+    c.set_stamp(9, 5_000)
+    feed.take(-1)
+    feed.on_cloud('b/segments', c.buffer.tobytes())  # any topic: the last one decoded
+    assert dict(feed.status()[2])['particles_stamp'] == '9.000005'
+    feed.on_cloud('b/segments', b'\x00\x01\x00\x00junk')  # rejected: the stamp stays
+    assert dict(feed.status()[2])['particles_stamp'] == '9.000005'
