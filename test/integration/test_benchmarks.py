@@ -6,6 +6,7 @@ each run must end with status 0 and print the line its figures end with.
 
 import json
 import os
+import re
 import subprocess
 import sys
 
@@ -25,6 +26,10 @@ CASES = [
     (['bag_integrity'], False, 'by recover 10/10 (100 %)'),
     (['shards'], True, 'ms per step'),
     (['params'], True, 'storm/quiet'),
+    (['cloud', 'local'], True, 'particles cloud/segments'),
+    (['cloud', 'deserialize'], False, 'deserialize cloud/segments'),
+    (['cloud', 'bag'], True, 'bag bytes per particle-second cloud/segments'),
+    (['stall', '--player'], True, 'player, probe b stopped'),
 ]
 
 
@@ -48,3 +53,16 @@ def test_soak_runs_at_smoke_size(ros_domain, tmp_path):
     assert 'soak: PASS' in out.stdout or 'soak: FAIL' in out.stdout, out.stdout[-3000:]
     result = json.loads((tmp_path / 'soak.json').read_text())
     assert result['samples'] and 'Traceback' not in out.stderr
+
+
+def test_the_two_host_benchmark_runs_at_smoke_size(ros_domain):
+    if os.geteuid() != 0:
+        pytest.skip('the two-host benchmark needs root (network namespaces)')
+    out = run(['cloud', 'hosts', '--domain', str(ros_domain)])
+    assert out.returncode == 0, out.stdout[-3000:] + out.stderr[-3000:]
+    assert '1gbit    2000 particles cloud/segments' in out.stdout, out.stdout[-3000:]
+    assert 'particles at 30 Hz, cloud/segments' in out.stdout, out.stdout[-3000:]
+    used = re.findall(r'hosts (\S+) and (\S+)', out.stdout)
+    left = subprocess.run(['ip', 'netns', 'list'], capture_output=True, text=True).stdout
+    assert used and not {n for pair in used for n in pair} & {ln.split()[0] for ln in
+                                                               left.splitlines() if ln}
