@@ -19,6 +19,11 @@
     <transport_descriptor>
       <transport_id>particle_sim_udp</transport_id>
       <type>UDPv4</type>
+      <!-- A 2.2 MB cloud frame arrives from the network as 34 datagrams of 64 kB at link
+           speed; the kernel's default 208 kB overflows and frames are lost. The kernel caps
+           this at net.core.rmem_max: raise that to 4194304 on receiving hosts
+           (docs/distributed.md). -->
+      <receiveBufferSize>4194304</receiveBufferSize>
     </transport_descriptor>
   </transport_descriptors>
 

@@ -25,6 +25,7 @@
     </rtps>
   </participant>
 
+  <!-- Reuse sample memory, growing it only when a bigger frame comes along. -->
   <data_writer profile_name="particle_sim_writer" is_default_profile="true">
     <historyMemoryPolicy>PREALLOCATED_WITH_REALLOC</historyMemoryPolicy>
   </data_writer>

@@ -3,7 +3,9 @@
 import subprocess
 import sys
 
-from particle_sim.transport.dds import profile_path
+import pytest
+
+from particle_sim.transport.dds import PROFILE_ENV_VARS, PROFILES, profile_path
 
 LISTENER = """
 import time
@@ -88,3 +90,35 @@ def shm_segment_sizes(pid):
             lo, hi = (int(x, 16) for x in parts[0].split('-'))
             sizes.append(hi - lo)
     return sizes
+
+
+PARSE = """
+import sys
+from particle_sim.transport.dds import apply_fastdds_profile
+print(apply_fastdds_profile(role=sys.argv[1]), flush=True)
+import rclpy
+from sensor_msgs.msg import PointCloud2
+from visualization_msgs.msg import MarkerArray
+from particle_sim.transport import qos
+rclpy.init()
+node = rclpy.create_node('profile_parse')
+node.create_publisher(PointCloud2, 'particles/cloud', qos.CLOUD)
+node.create_publisher(MarkerArray, 'particles/segments', qos.SEGMENTS)
+node.create_subscription(PointCloud2, 'particles/cloud', lambda m: None, qos.CLOUD_READER)
+node.destroy_node()
+rclpy.shutdown()
+"""
+
+
+@pytest.mark.parametrize('role', sorted(PROFILES))
+def test_this_distros_fast_dds_takes_every_profile_without_an_error(ros, role):
+    """Fast DDS drops a whole profile file, with an ``[XMLPARSER Error]`` line, for one element
+    its version does not know; the topic-named writer profiles are loaded with the writers."""
+    env = ros.env()
+    for var in PROFILE_ENV_VARS:
+        env.pop(var, None)
+    out = subprocess.run([sys.executable, '-c', PARSE, role], env=env, capture_output=True,
+                         text=True, timeout=60)
+    assert out.returncode == 0, out.stderr[-2000:]
+    assert out.stdout.split()[0] == profile_path(role)
+    assert 'Error' not in out.stdout + out.stderr, out.stderr[-2000:]

@@ -30,8 +30,20 @@ def test_profile_lists_shm_64mb_and_udpv4_and_disables_builtins():
     used = [t.text for t in part.findall('f:rtps/f:userTransports/f:transport_id', NS)]
     assert sorted(used) == sorted(kinds)
     for kind in ('data_writer', 'data_reader'):
-        (e,) = root.findall(f'f:{kind}', NS)
+        (e,) = [e for e in root.findall(f'f:{kind}', NS) if e.get('is_default_profile')]
         assert e.findtext('f:historyMemoryPolicy', namespaces=NS) == 'PREALLOCATED_WITH_REALLOC'
+
+
+@pytest.mark.parametrize('role', sorted(PROFILES))
+def test_remote_readers_get_a_receive_buffer_that_holds_a_burst_of_fragments(role):
+    root = ET.parse(profile_path(role)).getroot()
+    (udp,) = [d for d in root.findall('f:transport_descriptors/f:transport_descriptor', NS)
+              if d.findtext('f:type', namespaces=NS) == 'UDPv4']
+    # where big frames are received (the viewer, the recorder; the simulator for symmetry)
+    want = None if role == 'udp' else '4194304'
+    assert udp.findtext('f:receiveBufferSize', namespaces=NS) == want
+    # Fast DDS's own writer behaviour: heartbeats piggybacked (quick repair, quick acks)
+    assert not [e for e in root.iter() if e.tag.endswith('disable_heartbeat_piggyback')]
 
 
 @pytest.mark.parametrize('role', sorted(PROFILES))
