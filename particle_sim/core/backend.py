@@ -40,3 +40,28 @@ def numba_kernel() -> Kernel:
     from particle_sim.core.kernel_numba import step_kernel
 
     return step_kernel
+
+
+# Below this many particles the numba kernels of a step run on one thread. On a machine whose
+# other core is busy (the simulator's own sender thread, a reader, other tenants) a parallel
+# region waits for its second thread to get a core: the cloud encode at 100k took a median
+# 6.9 ms on two threads against 0.8 ms on one, with one core kept busy. At 1M two threads pay
+# off on free cores (8.2 against 13 ms), and lose little when one is busy (14.9 against 12.5).
+PARALLEL_FROM = 400_000
+
+
+def kernel_threads(n: int) -> int:
+    """How many threads the numba kernels should use for ``n`` particles (at most numba's
+    configured count)."""
+    import numba
+
+    configured: int = numba.config.NUMBA_NUM_THREADS  # type: ignore[attr-defined]
+    return configured if n >= PARALLEL_FROM else 1
+
+
+def use_kernel_threads(n: int) -> None:
+    """Set the calling thread's numba thread count for steps of ``n`` particles (numba's count
+    is per calling thread, so other threads keep theirs)."""
+    import numba
+
+    numba.set_num_threads(kernel_threads(n))

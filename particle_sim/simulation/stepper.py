@@ -32,6 +32,7 @@ from typing import Any, Callable, Dict, Optional, Sequence, Tuple
 
 import numpy as np
 
+from particle_sim.core.backend import use_kernel_threads
 from particle_sim.core.colors import color_rows
 from particle_sim.core.system import ParticleSystem
 from particle_sim.simulation import stats
@@ -76,6 +77,7 @@ class Stepper:
         self.failures = failures or Failures(log_error, log_info or log_error)
         self._scratch: Optional[np.ndarray] = None  # segments when no segments frame is built
         self._rows: Optional[np.ndarray] = None  # the step's colour ramp rows, reused
+        self._threads_for = -1  # the particle count the numba thread count was set for
         self.window = stats.Window()
         self.dropped_total = 0
         self.steps_total = 0
@@ -150,6 +152,9 @@ class Stepper:
             return
         else:
             stepping = request.kind == 'step'
+        if ps.backend == 'numba' and self._threads_for != ps.count:
+            use_kernel_threads(ps.count)  # one thread for small systems (core/backend.py)
+            self._threads_for = ps.count
         stamp = self._stamp()
         frames = self._acquire(ps.count, v)  # only topics with subscribers; never waits
         seg_frame = frames.get(self._segments) if self._segments is not None else None

@@ -325,3 +325,28 @@ def test_bad_params_are_refused():
         SimParams(collision_mode='sticky')
     with pytest.raises(ValueError, match='backend'):
         ParticleSystem(1, backend='cuda')
+
+
+@pytest.mark.skipif(not numba_available(), reason='numba is not installed')
+def test_small_systems_step_on_one_kernel_thread_in_the_calling_thread_only():
+    import threading
+
+    import numba
+
+    from particle_sim.core.backend import PARALLEL_FROM, kernel_threads, use_kernel_threads
+
+    full = numba.config.NUMBA_NUM_THREADS
+    assert kernel_threads(PARALLEL_FROM - 1) == 1 and kernel_threads(PARALLEL_FROM) == full
+    seen = {}
+
+    def stepper():
+        use_kernel_threads(1000)
+        seen['small'] = numba.get_num_threads()
+        use_kernel_threads(2 * PARALLEL_FROM)
+        seen['big'] = numba.get_num_threads()
+
+    t = threading.Thread(target=stepper)
+    t.start()
+    t.join()
+    assert seen == {'small': 1, 'big': full}
+    assert numba.get_num_threads() == full  # this thread keeps its own count
