@@ -27,16 +27,18 @@ import tempfile
 import time
 
 import numpy as np
+from rclpy.qos import ReliabilityPolicy
 
 from benchmarks import rate as rate_bench
 from benchmarks.common import add_domain, add_smoke, domains
 from particle_sim.ros.processes import stop_processes
+from particle_sim.transport import qos
 from particle_sim.transport.dds import PROFILE_ENV_VARS, config_path
 
 SEGMENTS, CLOUD = 'particles/segments', 'particles/cloud'
 TOPICS = (SEGMENTS, CLOUD)
-# The viewer's reader depths (transport/qos.py: SEGMENTS, CLOUD_READER).
-VIEWER_DEPTH = {SEGMENTS: 1, CLOUD: 2}
+# How the viewer reads each topic (transport/qos.py: SEGMENTS, CLOUD_READER).
+VIEWER_QOS = {SEGMENTS: qos.SEGMENTS, CLOUD: qos.CLOUD_READER}
 TARGET_HZ = 30.0  # the rate the 100 Mbit/s search looks for
 
 
@@ -53,13 +55,25 @@ def simulator_argv(count, step_rate, backend='auto'):
 
 
 def _depth(args, topic):
-    return args.depth if args.depth else VIEWER_DEPTH[topic]
+    return args.depth if args.depth else VIEWER_QOS[topic].depth
+
+
+def _best_effort(args, topic):
+    if args.reliability:
+        return args.reliability == 'best_effort'
+    return VIEWER_QOS[topic].reliability == ReliabilityPolicy.BEST_EFFORT
+
+
+def _reader(args, topic):
+    return f'{"best effort" if _best_effort(args, topic) else "reliable"} depth ' \
+        f'{_depth(args, topic)}'
 
 
 def measure(args, topic, domain, prefix=(), env=None, config='xml_reader'):
     """One counter process on ``topic`` against the running simulator: its JSON result."""
     sub = rate_bench._counter(domain, config, args.seconds, args.seconds + args.timeout,
-                              _depth(args, topic), topic, prefix, env)
+                              _depth(args, topic), topic, prefix, env,
+                              _best_effort(args, topic))
     return rate_bench._result(sub, args.seconds + args.timeout + 30)
 
 
@@ -96,7 +110,7 @@ def local(args):
             for topic in TOPICS:
                 got = measure(args, topic, domain)
                 hz[topic] = got.get('hz', 0.0)
-                _line(f'{count:8d} particles, depth {_depth(args, topic)}', topic, got)
+                _line(f'{count:8d} particles, {_reader(args, topic)}', topic, got)
         finally:
             stop_processes([sim], 10.0, group=False)
         _ratio(f'{count:8d} particles', hz)
@@ -122,7 +136,7 @@ def hosts(args):
             for topic in TOPICS:
                 got = _remote(args, h, topic, args.count, next(ids))
                 hz[topic] = got.get('hz', 0.0)
-                _line(f'{link:>9s} {args.count:7d} particles, depth {_depth(args, topic)}',
+                _line(f'{link:>9s} {args.count:7d} particles, {_reader(args, topic)}',
                       topic, got)
             _ratio(f'{link:>9s} {args.count:7d} particles', hz)
 
@@ -151,7 +165,7 @@ def _search(args, h, link, ids):
         for count in counts:
             got = _remote(args, h, topic, count, next(ids))
             rows.append((count, got.get('hz', 0.0)))
-            _line(f'{link:>9s} {count:7d} particles, depth {_depth(args, topic)}', topic, got)
+            _line(f'{link:>9s} {count:7d} particles, {_reader(args, topic)}', topic, got)
         reach[topic] = crossing(rows, TARGET_HZ)
         print(f'{link:>9s} {topic}: {reach[topic]:.0f} particles at {TARGET_HZ:g} Hz '
               f'(interpolated over {", ".join(f"{c}: {z:.1f} Hz" for c, z in rows)})',
@@ -299,8 +313,9 @@ def main(argv=None):
                        help='start-up and discovery allowance [s]')
         p.add_argument('--backend', default='auto')
         p.add_argument('--depth', type=int, default=0,
-                       help="reader depth for both topics (default: the viewer's, segments 1, "
-                       'cloud 2)')
+                       help="reader depth for both topics (default: the viewer's)")
+        p.add_argument('--reliability', choices=('reliable', 'best_effort'),
+                       help="the readers' reliability (default: the viewer's for each topic)")
         add_domain(p)
 
     lo = sub.add_parser('local', help='end to end on this host')

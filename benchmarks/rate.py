@@ -89,7 +89,8 @@ def role_count(args):
         sec, nsec = stamp_of(buf)
         stamps.append((time.monotonic(), sec, nsec, len(buf)))
 
-    node.create_subscription(msgtype, args.topic, on_msg, qos.keep_last(args.depth), raw=True)
+    node.create_subscription(msgtype, args.topic, on_msg,
+                             qos.keep_last(args.depth, reliable=not args.best_effort), raw=True)
     diag = {}
     rates = []
 
@@ -235,11 +236,13 @@ def _env(domain):
     return env
 
 
-def _counter(domain, config, seconds, timeout, depth=1, topic=TOPIC, prefix=(), env=None):
+def _counter(domain, config, seconds, timeout, depth=1, topic=TOPIC, prefix=(), env=None,
+             best_effort=False):
     """A ``count`` process (``prefix`` runs it elsewhere, e.g. in a network namespace)."""
     p = subprocess.Popen([*prefix, sys.executable, '-m', 'benchmarks.rate', 'count',
                           '--config', config, '--seconds', str(seconds),
-                          '--timeout', str(timeout), '--depth', str(depth), '--topic', topic],
+                          '--timeout', str(timeout), '--depth', str(depth), '--topic', topic,
+                          *(['--best-effort'] if best_effort else [])],
                          env=env or _env(domain), stdout=subprocess.PIPE, text=True, cwd=REPO)
     assert p.stdout.readline().strip() == 'ready'
     return p
@@ -320,6 +323,7 @@ def main(argv=None):
     c.add_argument('--timeout', type=float, default=60.0)
     c.add_argument('--depth', type=int, default=1, help='reader queue depth (keep-last)')
     c.add_argument('--topic', default=TOPIC, help='particles/segments or particles/cloud')
+    c.add_argument('--best-effort', action='store_true', help='a best-effort reader')
     b = sub.add_parser('blast')
     b.add_argument('--config', default='xml')
     b.add_argument('--mb', type=float, default=8.0)

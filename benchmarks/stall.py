@@ -284,7 +284,11 @@ def report_simulator(args, watch, stops, probe_data, recorded):
         for label, a, b in windows(t_stop, t_cont, args.span):
             med, lo = diag_rate(steps, a, b)
             busy, ours = watch.cores(a, b)
-            parts = [f'simulator {med:5.1f} Hz (min {lo:4.1f})']
+            send, _ = diag_rate(watch.series('/simulator', 'cloud_publish_ms'), a, b)
+            lost = sum(v for t, v in watch.series('/simulator', 'cloud_superseded')
+                       if a + 1.0 < t <= b + 0.05)
+            parts = [f'simulator {med:5.1f} Hz (min {lo:4.1f}; cloud send {send:4.1f} ms, '
+                     f'{lost:.0f} superseded)']
             rates = {'simulator': med, 'simulator_min': lo, 'others_cores': busy - ours}
             for name, hz in (('viewer', counter_rate(viewer, a, b)),
                              ('recorder', _bag_rate(recorded, a, b, t_cont, w_cont)),

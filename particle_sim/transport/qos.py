@@ -27,9 +27,12 @@ SEGMENTS = keep_last(1)
 # particles/cloud, as the simulator offers it: the same. Reliable readers (the recorder) and
 # best-effort ones (`ros2 topic hz`, sensor-data QoS) both match.
 CLOUD = keep_last(1)
-# particles/cloud, as the viewer takes it: reliable with room for two frames, so that across
-# a network a frame still being repaired does not block the next one (docs/distributed.md).
-CLOUD_READER = keep_last(2)
+# particles/cloud, as the viewer takes it: best effort, so no frame is ever repaired or waited
+# for (a reliable reader delivers in order: one lost fragment holds the newer frames back
+# until the writer's next heartbeat, up to 3 s, and after a stall it first takes what it
+# missed) and no NACK makes the writer send fragments twice; two frames of room so one
+# arriving while the last is taken is kept (docs/distributed.md, docs/PERFORMANCE.md).
+CLOUD_READER = keep_last(2, reliable=False)
 # scene/markers and curve/markers: the last array stays for subscribers that join later.
 LATCHED = keep_last(1, latched=True)
 # setpoints/*: reliable with a short queue; the simulator only uses the latest.
