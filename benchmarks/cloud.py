@@ -30,7 +30,7 @@ import numpy as np
 from rclpy.qos import ReliabilityPolicy
 
 from benchmarks import rate as rate_bench
-from benchmarks.common import add_domain, add_smoke, domains
+from benchmarks.common import add_domain, add_smoke, domains, times_ms
 from particle_sim.ros.processes import stop_processes
 from particle_sim.transport import qos
 from particle_sim.transport.dds import PROFILE_ENV_VARS, config_path
@@ -191,11 +191,7 @@ def crossing(rows, target):
 
 
 def _median_ms(fn, repeat):
-    times = []
-    for _ in range(repeat):
-        t = time.perf_counter()
-        fn()
-        times.append(1e3 * (time.perf_counter() - t))
+    times = times_ms(fn, repeat)
     return float(np.median(times)), float(np.min(times)), float(np.max(times))
 
 

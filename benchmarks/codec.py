@@ -11,20 +11,14 @@ prints the median time of:
 
 import argparse
 import statistics
-import time
 
 import numpy as np
 
-from benchmarks.common import add_smoke
+from benchmarks.common import add_smoke, times_ms
 
 
 def _median_ms(fn, repeat):
-    times = []
-    for _ in range(repeat):
-        t = time.perf_counter()
-        fn()
-        times.append(1e3 * (time.perf_counter() - t))
-    return statistics.median(times)
+    return statistics.median(times_ms(fn, repeat))
 
 
 def run(n, repeat=15, ros_repeat=3):

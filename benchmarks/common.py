@@ -1,7 +1,8 @@
-"""Command-line pieces every benchmark shares: ``--smoke`` and ``--domain``."""
+"""What every benchmark shares: ``--smoke``, ``--domain``, and timing a call."""
 
 import itertools
 import sys
+import time
 
 
 def add_smoke(parser, argv, **tiny):
@@ -23,3 +24,13 @@ def add_domain(parser):
 def domains(args, first):
     """The ROS_DOMAIN_ID of each configuration in turn: ``--domain``, or first, first + 1..."""
     return itertools.repeat(args.domain) if args.domain is not None else itertools.count(first)
+
+
+def times_ms(fn, repeat):
+    """Wall times [ms] of ``repeat`` calls of ``fn()``."""
+    times = []
+    for _ in range(repeat):
+        t = time.perf_counter()
+        fn()
+        times.append(1e3 * (time.perf_counter() - t))
+    return times

@@ -21,17 +21,18 @@ ADDR_A, ADDR_B = '192.0.2.11', '192.0.2.12'
 BURST, LATENCY = '256kb', '50ms'
 
 
-def missing():
-    """Why the two hosts cannot be built here, or None."""
+def missing(tools=('ip', 'tc', 'unshare')):
+    """Why two hosts cannot be built here (root and ``tools`` are needed), or None."""
     if os.geteuid() != 0:
-        return 'needs root (network namespaces, veth, tc)'
-    for tool in ('ip', 'tc', 'unshare'):
+        return 'needs root: it creates network namespaces and a veth pair (run as root)'
+    for tool in tools:
         if shutil.which(tool) is None:
             return f'needs the `{tool}` tool (apt install iproute2 util-linux)'
     return None
 
 
 def sh(*cmd, check=True):
+    """Run ``cmd``; a RuntimeError with its stderr when it fails and ``check``."""
     res = subprocess.run(cmd, capture_output=True, text=True)
     if check and res.returncode != 0:
         raise RuntimeError(f'`{" ".join(cmd)}` failed: {res.stderr.strip()}')

@@ -173,6 +173,19 @@ def cpu_sample(pids):
     return busy, total, ours
 
 
+def stop_once(p, args, wait):
+    """``args.span`` s running, ``args.stop`` s stopped, ``args.span`` s running again, with
+    ``wait(seconds)`` in between; (stop, resume [monotonic s], resume [wall s])."""
+    wait(args.span)
+    t_stop = time.monotonic()
+    p.send_signal(signal.SIGSTOP)
+    wait(args.stop)
+    t_cont, w_cont = time.monotonic(), time.time()
+    p.send_signal(signal.SIGCONT)
+    wait(args.span)
+    return t_stop, t_cont, w_cont
+
+
 def windows(t_stop, t_cont, span):
     """(label, start, end) of the three windows around one stop [monotonic s]."""
     return (('before', t_stop - span, t_stop), ('during', t_stop, t_cont),
@@ -247,15 +260,7 @@ def simulator_scenario(args, env, tmp):
         watch.spin_for(args.warmup)
         stops = []
         for target in args.targets:
-            p = readers[target]
-            watch.spin_for(args.span)
-            t_stop = time.monotonic()
-            p.send_signal(signal.SIGSTOP)
-            watch.spin_for(args.stop)
-            t_cont, w_cont = time.monotonic(), time.time()
-            p.send_signal(signal.SIGCONT)
-            stops.append((target, t_stop, t_cont, w_cont))
-            watch.spin_for(args.span)
+            stops.append((target, *stop_once(readers[target], args, watch.spin_for)))
         probe_data = probe_frames(readers['probe'])
         readers['recorder'].send_signal(signal.SIGINT)
         readers['recorder'].wait(60)
@@ -363,13 +368,8 @@ def player_scenario(args, env, bag):
         procs.append(player)
         a, b = probe(env, 'bench_stall_probe_a'), probe(env, 'bench_stall_probe_b')
         procs += [a, b]
-        time.sleep(args.warmup + args.span)
-        t_stop = time.monotonic()
-        b.send_signal(signal.SIGSTOP)
-        time.sleep(args.stop)
-        t_cont = time.monotonic()
-        b.send_signal(signal.SIGCONT)
-        time.sleep(args.span)
+        time.sleep(args.warmup)
+        t_stop, t_cont, _ = stop_once(b, args, time.sleep)
         fa, fb = probe_frames(a), probe_frames(b)
     finally:
         stop_processes(procs, 10.0, group=False)

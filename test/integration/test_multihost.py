@@ -13,7 +13,6 @@ are removed by name first.
 
 import json
 import os
-import shutil
 import signal
 import subprocess
 import sys
@@ -21,6 +20,7 @@ import time
 
 import pytest
 
+from benchmarks.hosts import missing, sh
 from conftest import BIN, FIXTURES, REPO, SLOT, _next_domain
 from fixtures.viewer_probe import changed_pixels, has_no_data_caption, load, pngs
 from particle_sim.ros.processes import stop_processes
@@ -34,22 +34,6 @@ ADDR_A, ADDR_B = '192.0.2.1/24', '192.0.2.2/24'
 PARTICLES, NEW_PARTICLES = 4000, 2500
 STEP_RATE = 30.0  # [Hz] published by A
 MIN_RATE = 10.0  # [Hz] floor for what B receives (a third of STEP_RATE: 2 loaded cores)
-
-
-def _missing():
-    if os.geteuid() != 0:
-        return 'needs root: it creates network namespaces and a veth pair (run as root)'
-    for tool in ('ip', 'unshare', 'nsenter'):
-        if shutil.which(tool) is None:
-            return f'needs the `{tool}` tool (apt install iproute2 util-linux)'
-    return None
-
-
-def sh(*cmd, check=True):
-    res = subprocess.run(cmd, capture_output=True, text=True)
-    if check and res.returncode != 0:
-        raise RuntimeError(f'`{" ".join(cmd)}` failed: {res.stderr.strip()}')
-    return res
 
 
 def teardown_namespaces():
@@ -146,7 +130,7 @@ class Hosts:
 @pytest.fixture(scope='module')
 def run(tmp_path_factory):
     """Build both hosts, start every node, run B's client once; yield what was observed."""
-    why = _missing()
+    why = missing(('ip', 'unshare', 'nsenter'))
     if why:
         pytest.skip(why)
     teardown_namespaces()  # leftovers of a crashed run, by name
