@@ -60,6 +60,11 @@ bench: $(STAMP)
 	$(BIN)/python -m benchmarks.bag_integrity
 	$(BIN)/python -m benchmarks.shards
 	$(BIN)/python -m benchmarks.params --executors events single
+	$(BIN)/python -m benchmarks.cloud local
+	$(BIN)/python -m benchmarks.cloud deserialize
+	$(BIN)/python -m benchmarks.cloud bag
+	$(BIN)/python -m benchmarks.cloud hosts  # root: network namespaces (skipped otherwise)
+	$(BIN)/python -m benchmarks.stall --player
 	$(BIN)/python -m benchmarks.soak --duration $(SOAK_DURATION)
 
 clean:
