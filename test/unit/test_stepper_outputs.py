@@ -48,9 +48,8 @@ class Rig:
             log_info=self.infos.append)
         for k, pipe in self.pipes.items():  # as the node wires them
             pipe._on_error = lambda e, k=k: self.stepper.failures.failed(
-                f'particles/{k}', 'publish', e)
-            pipe._on_sent = lambda k=k: self.stepper.failures.succeeded(
-                f'particles/{k}', 'publish')
+                f'particles/{k} publish', repr(e))
+            pipe._on_sent = lambda k=k: self.stepper.failures.ok(f'particles/{k} publish')
 
     def _send(self, kind, buf):
         if self.fail_send.get(kind):
@@ -160,7 +159,7 @@ def test_a_frame_that_cannot_be_allocated_once_does_not_leak_the_pool(rig, monke
     rig.start()
     wait_for(lambda: rig.count('segments') >= 3, 20, what='frames at 20k')
     rig.set(particle_count=100_000)
-    wait_for(lambda: rig.stepper.failures.total.get(('particles/segments', 'alloc'), 0) >= 5,
+    wait_for(lambda: rig.stepper.failures.count('particles/segments alloc') >= 5,
              20, what='failed allocations at 100k')
     at_100k = rig.count('cloud')
     wait_for(lambda: rig.count('cloud') > at_100k + 3, 20, what='cloud frames at 100k')
@@ -168,7 +167,7 @@ def test_a_frame_that_cannot_be_allocated_once_does_not_leak_the_pool(rig, monke
     values = rig.report()
     assert values['segments_alloc_failures'] >= 5 and values['cloud_alloc_failures'] == 0
     failing = rig.stepper.report()
-    assert failing.level == 'warn' and 'particles/segments (alloc)' in failing.message
+    assert failing.level == 'error' and 'particles/segments alloc (' in failing.message
     rig.set(particle_count=2000)
     n = rig.count('segments')
     wait_for(lambda: rig.count('segments') >= n + 5, 20, what='segments frames at 2k again')
@@ -176,7 +175,7 @@ def test_a_frame_that_cannot_be_allocated_once_does_not_leak_the_pool(rig, monke
     assert len(m.points) == 4000
     alloc_errors = [e for e in rig.errors if 'alloc failed' in e]
     assert len(alloc_errors) == 1 and 'MemoryError' in alloc_errors[0], rig.errors
-    assert any('particles/segments: alloc works again after' in i for i in rig.infos)
+    assert any('particles/segments alloc works again after' in i for i in rig.infos)
     assert rig.report()['segments_alloc_failures'] >= 5  # totals stay
 
 
@@ -200,12 +199,11 @@ def test_encode_and_publish_failures_are_counted_and_recovered_per_topic(monkeyp
         assert values['cloud_encode_failures'] == 3 and values['segments_encode_failures'] == 0
         assert values['segments_publish_failures'] == 4 and values['cloud_publish_failures'] == 0
         assert [e for e in r.errors if 'encode failed' in e] == [
-            "particles/cloud: encode failed: ValueError('bad encode'); counted in /diagnostics "
-            '(particles/cloud encode_failures), tried again on the next step']
+            "particles/cloud encode failed: ValueError('bad encode') (logged once; repeats are "
+            'counted in /diagnostics until it works again)']
         assert len([e for e in r.errors if 'publish failed' in e]) == 1
-        assert any('particles/cloud: encode works again after 3 failures' in i
-                   for i in r.infos)
-        assert any('particles/segments: publish works again after 4 failures' in i
-                   for i in r.infos)
+        assert 'particles/cloud encode works again after 3 failures' in r.infos
+        assert 'particles/segments publish works again after 4 failures' in r.infos
+        assert values['failures_total'] == 7
     finally:
         r.close()
