@@ -10,8 +10,9 @@ import subprocess
 import sys
 
 import pytest
-from test_multihost import Hosts, _missing, build_namespaces, teardown_namespaces
+from test_multihost import TOOLS, Hosts, build_namespaces, teardown_namespaces
 
+from benchmarks.hosts import missing
 from conftest import FIXTURES
 
 PROBE = os.path.join(FIXTURES, 'graph_probe.py')
@@ -19,7 +20,7 @@ PROBE = os.path.join(FIXTURES, 'graph_probe.py')
 
 @pytest.fixture
 def hosts(tmp_path):
-    why = _missing()
+    why = missing(TOOLS)
     if why:
         pytest.skip(why)
     teardown_namespaces()

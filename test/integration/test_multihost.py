@@ -33,6 +33,7 @@ VETH_A, VETH_B = f'psim{SLOT}_vA', f'psim{SLOT}_vB'
 ADDR_A, ADDR_B = '192.0.2.1/24', '192.0.2.2/24'
 PARTICLES, NEW_PARTICLES = 4000, 2500
 STEP_RATE = 30.0  # [Hz] published by A
+TOOLS = ('ip', 'unshare', 'nsenter')  # what building the hosts needs (benchmarks/hosts.py)
 MIN_RATE = 10.0  # [Hz] floor for what B receives (a third of STEP_RATE: 2 loaded cores)
 
 
@@ -130,7 +131,7 @@ class Hosts:
 @pytest.fixture(scope='module')
 def run(tmp_path_factory):
     """Build both hosts, start every node, run B's client once; yield what was observed."""
-    why = missing(('ip', 'unshare', 'nsenter'))
+    why = missing(TOOLS)
     if why:
         pytest.skip(why)
     teardown_namespaces()  # leftovers of a crashed run, by name
