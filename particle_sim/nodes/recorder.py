@@ -46,14 +46,15 @@ INCOMPLETE = 3  # exit status: some topic could not be recorded (docs/bag.md)
 DEFAULT_QUEUE_MB = next(s.default for s in SPECS if s.name == 'max_queue_mb')
 
 
-def queue_problem(max_queue_mb, held=0):
+def queue_problem(max_queue_mb, held=0, room=None):
     """Why a write queue of ``max_queue_mb`` MB does not fit in the memory this process may
-    still take (``held`` bytes of it queued already), or None: a queue the machine cannot hold
-    would end in the kernel's OOM killer instead of counted drops."""
+    still take (``held`` bytes of it queued already; ``room`` as :func:`memory.headroom` gives
+    it, read when None), or None: a queue the machine cannot hold would end in the kernel's
+    OOM killer instead of counted drops."""
     need = int(max_queue_mb * 1e6)
     return memory.room_problem(
         f'max_queue_mb {max_queue_mb:g} would let the write queue hold {need} bytes, so the '
-        'recorder would run out of memory before it drops messages', need, held)
+        'recorder would run out of memory before it drops messages', need, held, room)
 
 
 def fitting_queue_mb(requested, default, room=None):
@@ -61,9 +62,12 @@ def fitting_queue_mb(requested, default, room=None):
     to half the room left (:func:`memory.headroom`) where it does not fit, so the recorder
     starts with its defaults on a small machine. A value the user chose is kept (and refused
     if it does not fit)."""
-    if requested != default or not queue_problem(requested):
+    if requested != default:
         return requested, None
-    free, limit = room if room is not None else memory.headroom()
+    room = room if room is not None else memory.headroom()
+    if not queue_problem(requested, room=room):
+        return requested, None
+    free, limit = room
     mb = max(1.0, float(int(free / 2e6)))
     return mb, (f'max_queue_mb: the default {default:g} MB does not fit in the room {limit} '
                 f'leaves ({int(free)} bytes); using {mb:g} MB')
