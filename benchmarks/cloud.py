@@ -86,8 +86,21 @@ def _line(label, topic, got):
           f'{got.get("bytes", 0) / 1e6:6.2f} MB frames, {got["frames"]:4d} frames in '
           f'{got.get("seconds", 0.0):4.1f} s; simulator stepped {stepped} Hz, step '
           f'{d.get("step_ms")} ms, fill {d.get(key + "_fill_ms")} ms, send '
-          f'{d.get(key + "_publish_ms")} ms, superseded {d.get(key + "_superseded")}; load '
-          f'{os.getloadavg()[0]:.1f}', flush=True)
+          f'{d.get(key + "_publish_ms")} ms, superseded {d.get(key + "_superseded")}; '
+          f'{_cpu(got)}load {os.getloadavg()[0]:.1f}', flush=True)
+
+
+def _cpu(got):
+    """CPU time per frame of the simulator (all threads, per step) and of the reader, and the
+    rate both would reach on this machine's cores with nothing else running."""
+    sim = got.get('diagnostics', {}).get('cpu_ms_per_step')
+    reader = got.get('cpu_ms_per_frame')
+    if sim is None or reader is None:
+        return ''
+    total = float(sim) + reader
+    ceiling = 1e3 * (os.cpu_count() or 1) / total if total > 0 else float('inf')
+    return (f'CPU per frame: simulator {float(sim):.1f} ms + reader {reader:.1f} ms '
+            f'(at most {ceiling:.0f} Hz on {os.cpu_count()} cores); ')
 
 
 def _ratio(label, hz):
@@ -107,7 +120,7 @@ def local(args):
                                stderr=subprocess.DEVNULL)
         hz = {}
         try:
-            for topic in TOPICS:
+            for topic in args.topics:
                 got = measure(args, topic, domain)
                 hz[topic] = got.get('hz', 0.0)
                 _line(f'{count:8d} particles, {_reader(args, topic)}', topic, got)
@@ -316,6 +329,8 @@ def main(argv=None):
 
     lo = sub.add_parser('local', help='end to end on this host')
     lo.add_argument('--counts', type=int, nargs='+', default=[100_000, 300_000, 1_000_000])
+    lo.add_argument('--topics', nargs='+', choices=TOPICS, default=list(TOPICS),
+                    help='the topics to measure, one at a time')
     common(lo, 8.0)
     add_smoke(lo, argv, counts=[2000], seconds=1.0)
     ho = sub.add_parser('hosts', help='two netns hosts on a shaped veth (root)')

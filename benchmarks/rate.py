@@ -85,8 +85,13 @@ def role_count(args):
     stamps = []
     msgtype, stamp_of = _stamp_decoder(args.topic)
 
+    cpu = [0.0, 0.0]  # this process's CPU time [s] at the first and at the last frame
+
     def on_msg(buf):
         sec, nsec = stamp_of(buf)
+        cpu[1] = time.process_time()
+        if not stamps:
+            cpu[0] = cpu[1]
         stamps.append((time.monotonic(), sec, nsec, len(buf)))
 
     node.create_subscription(msgtype, args.topic, on_msg,
@@ -116,7 +121,8 @@ def role_count(args):
     if len(stamps) > 1:
         span = t[-1] - t[0]
         out.update(hz=(len(t) - 1) / span, seconds=span, bytes=stamps[-1][3],
-                   seq_span=int(seq[-1] - seq[0]) + 1)
+                   seq_span=int(seq[-1] - seq[0]) + 1,
+                   cpu_ms_per_frame=1e3 * (cpu[1] - cpu[0]) / (len(t) - 1))
     print(json.dumps(out), flush=True)
     node.destroy_node()
     rclpy.shutdown()

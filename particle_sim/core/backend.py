@@ -10,6 +10,10 @@ from particle_sim.core.sim_params import SimParams
 # kernel(segments (N, 2, 3), x (3, N), v (3, N), m (N,), life (N,), respawn flags (N,), params)
 Kernel = Callable[[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray,
                    SimParams], None]
+# compact(head (N, 3) float32, disp (N, 3) int16, 1 / quantum, largest |disp|, x, v, m, life,
+# respawn flags, params) -> how many displacements were scaled down (core/quantize.py's form)
+CompactKernel = Callable[[np.ndarray, np.ndarray, float, float, np.ndarray, np.ndarray,
+                          np.ndarray, np.ndarray, np.ndarray, SimParams], int]
 
 
 def numba_available() -> bool:
@@ -40,6 +44,13 @@ def numba_kernel() -> Kernel:
     from particle_sim.core.kernel_numba import step_kernel
 
     return step_kernel
+
+
+def numba_compact_kernel() -> CompactKernel:
+    """The fused kernel's step that writes the compact segments (imports numba on first use)."""
+    from particle_sim.core.kernel_numba import step_kernel_compact
+
+    return step_kernel_compact
 
 
 # Below this many particles the numba kernels of a step run on one thread. On a machine whose

@@ -2,9 +2,12 @@
 
 The numpy path makes about ten passes over the particles (conversions, the value, the clip,
 the row): 13 ms per step at 1M particles inside the simulator, as much as the cloud encode and
-half the physics. This kernel does it in one parallel pass (about 1 ms), with the same float32
+half the physics. This kernel does it in one pass (about 1.2 ms), with the same float32
 arithmetic in the same order as the numpy reference, without fastmath, so both give the same
-rows. Importing this module raises ImportError when numba is missing.
+rows. It runs on the calling thread: two threads saved 0.2 ms on a quiet machine, but inside
+the simulator at 1M particles, with the sender and a reader on the other core, the parallel
+region waited for its second thread (9.5 ms a step, py-spy). Importing this module raises
+ImportError when numba is missing.
 """
 
 import numba
@@ -13,14 +16,14 @@ import numpy as np
 AGE, SPEED, MASS = 0, 1, 2  # value modes (colors.COLOR_MODES without 'uniform')
 
 
-@numba.njit(parallel=True, nogil=True, cache=True)
+@numba.njit(nogil=True, cache=True)
 def rows(mode: int, age: np.ndarray, life: np.ndarray, v: np.ndarray, m: np.ndarray,
          scale: np.float32, lo: np.float32, span: np.float32, top: np.float32,
          out: np.ndarray) -> None:
     """out[i] = the ramp row (0..top) of particle i; ``scale`` divides the speed, ``lo`` and
     ``span`` map the mass to 0..1 (float32 each)."""
     one, zero, half = np.float32(1.0), np.float32(0.0), np.float32(0.5)
-    for i in numba.prange(out.shape[0]):
+    for i in range(out.shape[0]):
         if mode == AGE:
             a = np.float32(age[i])
             total = a + np.float32(life[i])

@@ -58,16 +58,22 @@ def starts(head: np.ndarray, disp: np.ndarray) -> np.ndarray:
             - np.float32(QUANTUM) * np.asarray(disp).astype(np.float32))
 
 
-def _numba_encoder() -> Optional[Callable[..., int]]:
-    try:
-        from particle_sim.core.quantize_numba import encode
-    except ImportError:
-        return None
-    return encode
-
-
-_ENCODE: Optional[Callable[..., int]] = None
+_KERNELS: Optional[Tuple[Callable[..., int], Callable[..., None]]] = None
 _LOOKED = False
+
+
+def _numba_kernels() -> Optional[Tuple[Callable[..., int], Callable[..., None]]]:
+    """(encode, paint) of core/quantize_numba.py, or None without numba (looked up once)."""
+    global _KERNELS, _LOOKED
+    if not _LOOKED:
+        try:
+            from particle_sim.core.quantize_numba import encode, paint
+        except ImportError:
+            _KERNELS = None
+        else:
+            _KERNELS = (encode, paint)
+        _LOOKED = True
+    return _KERNELS
 
 
 def encode_points(seg: np.ndarray, head: np.ndarray, disp: np.ndarray, rgb: np.ndarray,
@@ -78,17 +84,29 @@ def encode_points(seg: np.ndarray, head: np.ndarray, disp: np.ndarray, rgb: np.n
     ``lut`` (256,) uint32 (None: every particle gets ``uniform``). Returns how many
     displacements were scaled down to fit. ``use_numba`` picks the fused kernel if installed.
     """
-    global _ENCODE, _LOOKED
-    if use_numba and not _LOOKED:
-        _ENCODE, _LOOKED = _numba_encoder(), True
-    if use_numba and _ENCODE is not None:
-        return int(_ENCODE(seg, head, disp, rgb,
-                           rows if rows is not None else np.zeros(0, np.intp),
-                           lut, np.uint32(uniform), rows is not None, INV_QUANTUM,
-                           float(DISP_MAX)))
+    kernels = _numba_kernels() if use_numba else None
+    if kernels is not None:
+        return int(kernels[0](seg, head, disp, rgb, *_paint_args(rows, lut, uniform),
+                              INV_QUANTUM, float(DISP_MAX)))
     _, _, clamped = quantize(seg, head, disp)
-    if rows is None:
+    paint_points(rgb, rows, lut, uniform, use_numba=False)
+    return clamped
+
+
+def paint_points(rgb: np.ndarray, rows: Optional[np.ndarray], lut: np.ndarray, uniform: int,
+                 use_numba: bool = True) -> None:
+    """Only the packed colours of :func:`encode_points`: ``rgb`` (N,) uint32 from ``rows``
+    (N,) into ``lut`` (None: ``uniform``), for a cloud whose points a compact step wrote."""
+    kernels = _numba_kernels() if use_numba else None
+    if kernels is not None:
+        kernels[1](rgb, *_paint_args(rows, lut, uniform))
+    elif rows is None:
         rgb[...] = np.uint32(uniform)
     else:
         np.take(lut, rows, out=rgb, mode='clip')
-    return clamped
+
+
+def _paint_args(rows: Optional[np.ndarray], lut: np.ndarray,
+                uniform: int) -> Tuple[np.ndarray, np.ndarray, np.uint32, bool]:
+    return (rows if rows is not None else np.zeros(0, np.intp), lut, np.uint32(uniform),
+            rows is not None)

@@ -35,7 +35,10 @@ from particle_sim.core.collide import collide_continuous, collide_discrete, squa
 from particle_sim.core.forces import make_deriv
 from particle_sim.core.integrate import euler_step
 from particle_sim.core.limits import MAX_SPEED, MIN_MASS_FRACTION
+from particle_sim.core.quantize import DISP_MAX, INV_QUANTUM, QUANTUM, quantize
 from particle_sim.core.sim_params import SimParams
+
+Compact = Tuple[np.ndarray, np.ndarray]  # head (N, 3) float32 [m], disp (N, 3) int16 [quanta]
 
 
 class ParticleSystem:
@@ -46,6 +49,13 @@ class ParticleSystem:
     at its new position. Positions and velocities are stored component-major, (3, N), which
     keeps numpy on contiguous rows and lets numba load them as plain streams; ``x`` and ``v``
     are (N, 3) views of that storage.
+
+    A step can instead write its segments in the compact form of :mod:`~particle_sim.core.quantize`
+    (float32 heads, int16 mm displacements) straight into a cloud frame: ``step(compact=(head,
+    disp))``. ``compact`` then holds that pair, and with the numba backend ``segments`` is not
+    written (the point: 48 bytes less written and read per particle). Until the next full step,
+    :meth:`use_segments` rebuilds the segments from the pair, the ends exact, the starts within
+    the quantization's 0.5 mm per axis.
     """
 
     def __init__(self, count: int, params: Optional[SimParams] = None, seed: int = 0,
@@ -56,6 +66,11 @@ class ParticleSystem:
         self.steps = 0
         self.backend = ''
         self._kernel: Optional[backends.Kernel] = None
+        self._compact_kernel: Optional[backends.CompactKernel] = None
+        self.compact: Optional[Compact] = None  # what the last step wrote, if compact
+        self.clamped = 0  # displacements the last compact step scaled down to fit
+        self._stale = False  # segments older than ``compact`` (a compact numba step)
+        self._own: Optional[np.ndarray] = None  # see _own_segments
         self._alloc(0)
         self.set_backend(backend)
         self.resize(count)
@@ -63,7 +78,9 @@ class ParticleSystem:
     def set_backend(self, backend: str) -> None:
         """Select ``auto``, ``numpy`` or ``numba``; the state carries over unchanged."""
         self.backend = backends.resolve(backend)
-        self._kernel = backends.numba_kernel() if self.backend == 'numba' else None
+        numba = self.backend == 'numba'
+        self._kernel = backends.numba_kernel() if numba else None
+        self._compact_kernel = backends.numba_compact_kernel() if numba else None
 
     @property
     def count(self) -> int:
@@ -81,8 +98,15 @@ class ParticleSystem:
 
     @property
     def age(self) -> np.ndarray:
-        """Steps since each particle spawned, (N,) int64."""
+        """Steps since each particle spawned, (N,) int64 (a new array)."""
         return self.steps - self.born
+
+    def age_into(self, out: Optional[np.ndarray]) -> np.ndarray:
+        """:attr:`age` written into ``out`` (N,) int64 when it fits, else into a new array
+        (returned): the simulator reuses one buffer instead of 8 MB a step at 1M."""
+        if out is None or out.shape != self.born.shape or out.dtype != self.born.dtype:
+            out = np.empty_like(self.born)
+        return np.subtract(self.steps, self.born, out=out)
 
     def _alloc(self, n: int) -> None:
         self.segments = np.zeros((n, 2, 3))
@@ -104,9 +128,14 @@ class ParticleSystem:
             return
         keep = min(n, old)
         before = self._arrays()
+        compact, stale = self.compact, self._stale
+        self.compact, self._stale = None, False  # the pair has the old size
         self._alloc(n)
         for new, prev in zip(self._arrays(), before):
             new[:keep] = prev[:keep]
+        if stale and compact is not None:
+            self._rebuild(self.segments[:keep], compact[0][:keep], compact[1][:keep],
+                          self._x[:, :keep])
         if n > old:
             self._initialize(np.arange(old, n))
 
@@ -122,8 +151,14 @@ class ParticleSystem:
     def _place(self, idx: np.ndarray, x: np.ndarray, v: np.ndarray, m: np.ndarray,
                life: np.ndarray, age: Union[np.ndarray, int]) -> None:
         self._x[:, idx] = x.T
-        self.segments[idx, 0] = x
-        self.segments[idx, 1] = x
+        if not self._stale:  # (stale: they are rebuilt from compact; the buffer may be in use)
+            self.segments[idx, 0] = x
+            self.segments[idx, 1] = x
+        if self.compact is not None:  # the same bytes the cloud encode gives a still segment
+            head, disp, clamped = quantize(np.stack([x, x], axis=1))
+            self.compact[0][idx] = head
+            self.compact[1][idx] = disp
+            self.clamped += clamped
         self._v[:, idx] = v.T
         self.m[idx] = m
         self.life[idx] = life
@@ -152,6 +187,7 @@ class ParticleSystem:
             self._x[:] = xs.T
             self.segments[:, 0] = xs
             self.segments[:, 1] = xs
+            self.compact, self._stale = None, False  # the segments are whole again
         if v is not None:
             self._v[:] = np.broadcast_to(np.asarray(v, dtype=np.float64), (self.count, 3)).T
         if m is not None:
@@ -168,23 +204,46 @@ class ParticleSystem:
             x = np.broadcast_to(self.params.emitter, (k, 3))
             self._place(idx, x, v, m, life, 0)
 
-    def step(self, out: Optional[np.ndarray] = None) -> None:
+    def step(self, out: Optional[np.ndarray] = None,
+             compact: Optional[Compact] = None) -> None:
         """Advance one step of ``params.dt``: integrate, collide, respawn.
 
         ``out`` (N, 2, 3) float64, C-contiguous, becomes ``segments`` and receives this step's
         segments. Every element is rewritten each step, so it can be any buffer, such as the
-        message about to be published.
+        message about to be published. ``compact`` (head (N, 3) float32, disp (N, 3) int16,
+        views of any strides, such as a cloud frame's fields) receives them in the compact form
+        instead (see the class docstring); ``clamped`` counts the displacements scaled down.
         """
+        if out is None and compact is not None and self._compact_kernel is None:
+            out = self._own_segments()  # numpy steps into segments, then encodes them
         if out is not None:
             self._check_out(out)
             self.segments = out
-        if self._kernel is not None:
+        self.compact, self._stale, self.clamped = None, False, 0
+        if compact is not None and self._compact_kernel is not None:
+            # counts the displacements of the particles that stay (respawns are placed below)
+            self.clamped = self._compact_kernel(
+                compact[0], compact[1], INV_QUANTUM, float(DISP_MAX), self._x, self._v,
+                self.m, self.life, self.respawned, self.params)
+            self.compact, self._stale = compact, True
+        elif self._kernel is not None:
             self._kernel(self.segments, self._x, self._v, self.m, self.life, self.respawned,
                          self.params)
         else:
             self._step_numpy()
         self.steps += 1
         self.respawn(np.flatnonzero(self.respawned))
+        if compact is not None and not self._stale:  # numpy: encoded from the segments
+            self.clamped = quantize(self.segments, compact[0], compact[1])[2]
+            self.compact = compact
+
+    def _own_segments(self) -> np.ndarray:
+        """The system's own (N, 2, 3) buffer, for numpy steps that only a compact pair takes
+        (``segments`` may be a frame still being sent)."""
+        own = self._own
+        if own is None or own.shape != self.segments.shape:
+            own = self._own = np.zeros(self.segments.shape)
+        return own
 
     def _check_out(self, out: np.ndarray) -> None:
         if (out.shape != self.segments.shape or out.dtype != np.float64
@@ -192,14 +251,27 @@ class ParticleSystem:
             raise ValueError(f'out must be a writable C-contiguous float64 array of shape '
                              f'{self.segments.shape}, got {out.dtype} {out.shape}')
 
+    @staticmethod
+    def _rebuild(out: np.ndarray, head: np.ndarray, disp: np.ndarray, x: np.ndarray) -> None:
+        """Segments (K, 2, 3) from the compact pair: ends from the positions x (3, K), starts
+        ``head - QUANTUM * disp`` in float64."""
+        out[:, 1] = x.T
+        np.multiply(disp, -QUANTUM, out=out[:, 0])
+        out[:, 0] += head
+
     def use_segments(self, out: np.ndarray) -> None:
         """Make ``out`` (N, 2, 3) float64 the segments buffer, with the current segments copied
-        into it, so what changes them next (:meth:`reset`, :meth:`burst`) writes there and not
-        into a buffer that may still be in use elsewhere (a frame being sent)."""
+        into it (rebuilt from ``compact`` after a compact step), so what changes them next
+        (:meth:`reset`, :meth:`burst`) writes there and not into a buffer that may still be in
+        use elsewhere (a frame being sent)."""
         self._check_out(out)
-        if out is not self.segments:
+        if self._stale and self.compact is not None:
+            self._rebuild(out, self.compact[0], self.compact[1], self._x)
+            self.segments = out
+        elif out is not self.segments:
             np.copyto(out, self.segments)
             self.segments = out
+        self.compact, self._stale = None, False
 
     def reset(self, seed: int) -> None:
         """Start again: every particle respawns at the emitter, from a generator seeded anew.

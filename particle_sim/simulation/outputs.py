@@ -3,9 +3,11 @@ filled. No ROS imports: the node hands in the pipes and the subscriber counts.
 
 - :class:`SegmentsOutput`: ``particles/segments``, a LINE_LIST MarkerArray (80 B a particle);
   the kernel steps straight into the frame's points, then the colours are gathered in.
-- :class:`CloudOutput`: ``particles/cloud``, a PointCloud2 (22 B a particle); filled from the
-  step's segments by :func:`~particle_sim.core.quantize.encode_points` (one pass: heads,
-  displacements, packed colours).
+- :class:`CloudOutput`: ``particles/cloud``, a PointCloud2 (22 B a particle). When nobody
+  takes the segments the kernel steps straight into the frame's heads and displacements
+  (``ParticleSystem.step(compact=...)``) and only the packed colours are added; otherwise the
+  frame is filled from the step's segments by :func:`~particle_sim.core.quantize.encode_points`
+  (one pass: heads, displacements, packed colours).
 
 Each is built only while it has subscribers (:meth:`Output.wanted`).
 """
@@ -15,7 +17,7 @@ from typing import Any, Callable, List, Optional, Tuple
 import numpy as np
 
 from particle_sim.core.colors import PACKED_LUT, PACKED_UNIFORM, colors_from_rows
-from particle_sim.core.quantize import encode_points
+from particle_sim.core.quantize import encode_points, paint_points
 
 STAGES = ('alloc', 'encode', 'publish')  # where a topic's frame can fail: built, filled, sent
 
@@ -89,6 +91,15 @@ class CloudOutput(Output):
     def fill(self, frame: Any, system: Any, rows: Optional[np.ndarray],
              stamp: Tuple[int, int]) -> None:
         frame.set_stamp(*stamp)
+        use_numba = system.backend == 'numba'
+        if system.compact is not None and system.compact[0] is frame.head:
+            self.clamped += system.clamped  # the step wrote the points: only the colours
+            paint_points(frame.rgb, rows, PACKED_LUT, PACKED_UNIFORM, use_numba)
+            return
         self.clamped += encode_points(system.segments, frame.head, frame.disp, frame.rgb, rows,
-                                      PACKED_LUT, PACKED_UNIFORM,
-                                      use_numba=system.backend == 'numba')
+                                      PACKED_LUT, PACKED_UNIFORM, use_numba)
+
+    @staticmethod
+    def compact(frame: Any) -> Tuple[np.ndarray, np.ndarray]:
+        """Where a step writes straight into ``frame``: its (head, disp) fields."""
+        return frame.head, frame.disp

@@ -11,9 +11,11 @@ from typing import Any, Dict, List, NamedTuple, Optional, Tuple
 
 @dataclass
 class Window:
-    """Sums over one diagnostics window; times in ms, ``t0`` [s] on the monotonic clock."""
+    """Sums over one diagnostics window; times in ms, ``t0`` [s] on the monotonic clock and
+    ``cpu0`` [s] the process's CPU time (all threads) when it opened."""
 
     t0: float = field(default_factory=time.monotonic)
+    cpu0: float = field(default_factory=time.process_time)
     steps: int = 0
     respawns: int = 0
     dropped: int = 0
@@ -91,6 +93,7 @@ def report(w: Window, now: float, *, target: float, topics: List[TopicReport], c
         level = 'error'
         message += '; failing: ' + ', '.join(f'{k} ({n} in a row)' for k, n in failing.items())
     send_ms = max((t.stats.send_ms for t in topics), default=0.0)
+    cpu = time.process_time() - w.cpu0  # [s] every thread: stepper, kernels, senders, executor
     values: List[Tuple[str, Any]] = [
         ('particle_count', count),
         ('particle_count_requested', count if requested is None else requested),
@@ -101,6 +104,8 @@ def report(w: Window, now: float, *, target: float, topics: List[TopicReport], c
         ('publish_ms', f'{send_ms + w.publish_ms / n:.3f}'),
         ('sender_wait_ms', f'{w.wait_ms / n:.3f}'),
         ('max_step_total_ms', f'{w.max_ms:.3f}'),
+        ('cpu_percent', f'{100.0 * cpu / elapsed:.1f}'),
+        ('cpu_ms_per_step', f'{1e3 * cpu / n:.3f}'),
         ('respawns_per_s', f'{w.respawns / elapsed:.1f}'),
         ('setpoints_per_s', f'{w.setpoints / elapsed:.1f}'),
         ('backend', backend),

@@ -2,8 +2,9 @@
 
 Each step takes the latest inputs (:class:`~particle_sim.simulation.inputs.Inputs`) and, for
 every particle topic that has subscribers (:mod:`~particle_sim.simulation.outputs`), a reused
-CDR frame from that topic's frame pipe: the kernel steps straight into the segments frame (or
-into a scratch buffer when nobody listens to the segments), then each frame is coloured,
+CDR frame from that topic's frame pipe: the kernel steps straight into the segments frame, or
+into the cloud frame's points when only the cloud takes the step, or into a compact scratch
+pair when no frame does; then each frame is coloured,
 stamped and submitted; each topic's sender thread publishes it while the next step runs. An
 unwatched topic costs nothing per step. The stepper never waits for a sender: a pipe whose
 frames are all in flight makes its topic skip that step (transport/frame_pipe.py). A failure
@@ -71,12 +72,15 @@ class Stepper:
                  failures: Optional[Failures] = None) -> None:
         self.system, self.inputs, self.outputs = system, inputs, list(outputs)
         self._segments = next((o for o in self.outputs if o.name.endswith('segments')), None)
+        self._cloud = next((o for o in self.outputs if o.name.endswith('cloud')), None)
         self._stamp = stamp
         self._publish_scene, self._log_error = publish_scene, log_error
         # the node's sender threads report their publish outcomes into the same counts
         self.failures = failures or Failures(log_error, log_info or log_error)
         self._scratch: Optional[np.ndarray] = None  # segments when no segments frame is built
+        self._scratch_compact: Optional[Tuple[np.ndarray, np.ndarray]] = None  # no frame at all
         self._rows: Optional[np.ndarray] = None  # the step's colour ramp rows, reused
+        self._age: Optional[np.ndarray] = None  # the particles' ages for the rows, reused
         self._threads_for = -1  # the particle count the numba thread count was set for
         self.window = stats.Window()
         self.dropped_total = 0
@@ -158,14 +162,23 @@ class Stepper:
         stamp = self._stamp()
         frames = self._acquire(ps.count, v)  # only topics with subscribers; never waits
         seg_frame = frames.get(self._segments) if self._segments is not None else None
+        cloud_frame = frames.get(self._cloud) if self._cloud is not None else None
+        # where a step writes when only the cloud is watched: its frame's points
+        compact = (self._cloud.compact(cloud_frame)
+                   if self._cloud is not None and cloud_frame is not None else None)
         tw = time.perf_counter()
         message = ''
         try:
-            target = seg_frame.points if seg_frame is not None else self._own(ps.count)
-            if stepping:
+            target = seg_frame.points if seg_frame is not None else None
+            if stepping and target is None and compact is not None:
+                ps.step(compact=compact)  # straight into the cloud frame
+            elif stepping and target is not None:
                 ps.step(out=target)  # straight into the segments frame
-            elif seg_frame is not None or request is not None:
-                ps.use_segments(target)  # the frozen segments, then any change, go here
+            elif stepping:  # nobody takes this step: the smallest form, into a scratch pair
+                ps.step(compact=self._own_compact(ps.count))
+            elif seg_frame is not None or request is not None or cloud_frame is not None:
+                # the frozen segments, then any change, go here; the cloud is encoded from them
+                ps.use_segments(target if target is not None else self._own(ps.count))
             if request is not None:
                 message = self._carry_out(request)
         except BaseException as e:
@@ -227,6 +240,13 @@ class Stepper:
             self._scratch = np.zeros((n, 2, 3))
         return self._scratch
 
+    def _own_compact(self, n: int) -> Tuple[np.ndarray, np.ndarray]:
+        """The stepper's own compact pair (head (n, 3) float32, disp (n, 3) int16), for steps
+        no frame takes (18 bytes a particle against 48 for segments)."""
+        if self._scratch_compact is None or self._scratch_compact[0].shape[0] != n:
+            self._scratch_compact = (np.zeros((n, 3), np.float32), np.zeros((n, 3), np.int16))
+        return self._scratch_compact
+
     def _acquire(self, n: int, live: Dict[str, Any]) -> Dict[Any, Any]:
         """{output: frame} for every topic that has subscribers and a frame to spare."""
         frames = {}
@@ -251,9 +271,12 @@ class Stepper:
         ps = self.system
         p = ps.params
         try:
+            if color_mode == 'age':
+                self._age = ps.age_into(self._age)
             rows = self._rows = color_rows(
-                color_mode, out=self._rows, use_numba=ps.backend == 'numba', age=ps.age,
-                life=ps.life, v=ps.v, m=ps.m, speed_scale=SPEED_SCALE,
+                color_mode, out=self._rows, use_numba=ps.backend == 'numba',
+                age=self._age if color_mode == 'age' else None, life=ps.life, v=ps.v, m=ps.m,
+                speed_scale=SPEED_SCALE,
                 mass_range=(p.mass_mean - p.mass_spread, p.mass_mean + p.mass_spread))
         except Exception as e:  # noqa: BLE001 - counted for every topic waiting for it
             for out, frame in frames.items():

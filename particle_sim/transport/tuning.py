@@ -5,7 +5,11 @@
 - glibc malloc thresholds that keep frame buffers on the heap
   (:mod:`~particle_sim.transport.malloc_tuning`);
 - where asked (the simulator), a short GIL switch interval, so the stepper thread gets the GIL
-  back quickly from a busy executor thread.
+  back quickly from a busy executor thread;
+- OpenMP threads that sleep, not spin, between numba's parallel regions
+  (``OMP_WAIT_POLICY=PASSIVE``, unless the user set it): GNU OpenMP's default spin made a 1 ms
+  colour pass at 1M particles take 8 ms of wall and CPU time with the second core busy (the
+  spinning thread kept its sibling off the core), 1.2 ms once passive.
 
 :func:`~particle_sim.ros.node_main.run` calls it first and, once the node is built, freezes
 the start-up objects (:func:`freeze_startup_objects`). No ROS imports.
@@ -32,12 +36,13 @@ class Tuning:
     profile: str  # the Fast DDS profile in effect, and who chose it
     malloc: str  # the malloc thresholds, or why there are none
     switch_interval: float  # [s] the interpreter's switch interval afterwards
+    omp_wait: str = ''  # OMP_WAIT_POLICY in effect
 
     def describe(self) -> str:
         """One line: profile, malloc thresholds, switch interval and the gc freeze."""
         return (f'process tuning: Fast DDS profile {self.profile}; malloc {self.malloc}; '
                 f'GIL switch interval {1e3 * self.switch_interval:g} ms; '
-                'gc.freeze() after start-up')
+                f'OMP_WAIT_POLICY {self.omp_wait}; gc.freeze() after start-up')
 
 
 def _profile(role: str, path: Optional[str]) -> str:
@@ -63,7 +68,9 @@ def tune_process(role: str = 'large', switch_interval: Optional[float] = None) -
         malloc = 'defaults (the C library took no thresholds)'
     if switch_interval is not None:
         sys.setswitchinterval(switch_interval)
-    return Tuning(profile, malloc, sys.getswitchinterval())
+    # read by libgomp when numba first loads its OpenMP layer, after this
+    omp_wait = os.environ.setdefault('OMP_WAIT_POLICY', 'PASSIVE')
+    return Tuning(profile, malloc, sys.getswitchinterval(), omp_wait)
 
 
 def freeze_startup_objects() -> None:

@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from conftest import wait_for
+from particle_sim.core.backend import numba_available
 from particle_sim.core.system import ParticleSystem
 from particle_sim.ros.simulator_params import SPECS
 from particle_sim.simulation import outputs as outputs_module
@@ -91,18 +92,24 @@ def rig():
 
 
 def test_no_encode_happens_for_a_topic_nobody_subscribes(rig, monkeypatch):
-    calls = {'cloud': 0, 'colors': 0}
+    calls = {'cloud': 0, 'colors': 0, 'paint': 0}
     real_encode, real_rows = outputs_module.encode_points, stepper_module.color_rows
+    real_paint = outputs_module.paint_points
 
     def counting_encode(*a, **k):
         calls['cloud'] += 1
         return real_encode(*a, **k)
+
+    def counting_paint(*a, **k):
+        calls['paint'] += 1
+        return real_paint(*a, **k)
 
     def counting_rows(*a, **k):
         calls['colors'] += 1
         return real_rows(*a, **k)
 
     monkeypatch.setattr(outputs_module, 'encode_points', counting_encode)
+    monkeypatch.setattr(outputs_module, 'paint_points', counting_paint)
     monkeypatch.setattr(stepper_module, 'color_rows', counting_rows)
     acquired = {'segments': 0, 'cloud': 0}
     for kind, pipe in rig.pipes.items():
@@ -113,21 +120,57 @@ def test_no_encode_happens_for_a_topic_nobody_subscribes(rig, monkeypatch):
     rig.subs.update(segments=0, cloud=0)
     rig.start()
     wait_for(lambda: rig.system.steps >= 30, 10, what='steps with nobody listening')
-    assert calls == {'cloud': 0, 'colors': 0} and acquired == {'segments': 0, 'cloud': 0}
+    assert calls == {'cloud': 0, 'colors': 0, 'paint': 0}
+    assert acquired == {'segments': 0, 'cloud': 0}
     assert rig.count('segments') == rig.count('cloud') == 0
 
     rig.subs['segments'] = 1  # segments only: the cloud still costs nothing
     wait_for(lambda: rig.count('segments') >= 10, 10, what='segments frames')
-    assert calls['cloud'] == 0 and acquired['cloud'] == 0 and calls['colors'] > 0
+    assert calls['cloud'] == calls['paint'] == 0 and acquired['cloud'] == 0
+    assert calls['colors'] > 0
 
-    rig.subs.update(segments=0, cloud=1)  # cloud only: the kernel steps into its own buffer
-    n = rig.count('segments')
+    rig.subs.update(segments=0, cloud=1)  # cloud only: the step writes the cloud's points
+    n, encoded = rig.count('segments'), calls['cloud']
     wait_for(lambda: rig.count('cloud') >= 10, 10, what='cloud frames')
-    assert calls['cloud'] >= 10
+    assert calls['paint'] >= 10 and calls['cloud'] <= encoded + 1  # no encode from segments
     seg_calls = acquired['segments']
     wait_for(lambda: rig.count('cloud') >= 20, 10, what='more cloud frames')
     assert acquired['segments'] == seg_calls and rig.count('segments') <= n + 1
     assert not rig.errors, rig.errors
+
+
+BACKENDS = ['numpy'] + (['numba'] if numba_available() else [])
+
+
+@pytest.mark.parametrize('backend', BACKENDS)
+def test_a_cloud_stepped_in_place_is_republished_unchanged_when_paused(backend):
+    """Cloud only: the step writes the frame's points itself. Paused, the frozen frame is
+    encoded again from the segments rebuilt out of those points: the same bytes but the
+    stamp, and the same points the state gives."""
+    r = Rig()
+    r.system.set_backend(backend)
+    r.subs.update(segments=0, cloud=1)
+    try:
+        r.start()
+        wait_for(lambda: r.count('cloud') >= 5, 10, what='cloud frames')
+        r.set(paused=True)
+        paused_at = r.count('cloud')
+        # two republished frames later the last stepped frame has long gone out
+        wait_for(lambda: r.count('cloud') >= paused_at + 2, 10, what='frames after the pause')
+        steps = r.system.steps
+        n = r.count('cloud')
+        wait_for(lambda: r.count('cloud') >= n + 2, 10, what='republished frozen frames')
+        assert r.system.steps == steps
+        with r._lock:
+            frames = r.sent['cloud'][n - 1:]
+    finally:
+        r.close()
+    data = [cloud.decode_cloud(f).data.tobytes() for f in frames]
+    assert all(d == data[0] for d in data[1:]), 'a republished frame differs from the last step'
+    c = cloud.decode_cloud(frames[-1])
+    heads = np.column_stack([cloud.field(c, k) for k in 'xyz'])
+    np.testing.assert_array_equal(heads, r.system.x.astype(np.float32))
+    assert not r.errors, r.errors
 
 
 def test_both_topics_show_the_same_step(rig):
