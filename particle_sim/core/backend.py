@@ -1,6 +1,7 @@
 """The one place that decides between the numpy reference and the fused numba kernel."""
 
-from typing import Callable
+import os
+from typing import Callable, Optional
 
 import numpy as np
 
@@ -11,9 +12,9 @@ from particle_sim.core.sim_params import SimParams
 Kernel = Callable[[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray,
                    SimParams], None]
 # compact(head (N, 3) float32, disp (N, 3) int16, 1 / quantum, largest |disp|, x, v, m, life,
-# respawn flags, params) -> how many displacements were scaled down (core/quantize.py's form)
-CompactKernel = Callable[[np.ndarray, np.ndarray, float, float, np.ndarray, np.ndarray,
-                          np.ndarray, np.ndarray, np.ndarray, SimParams], int]
+# respawn flags, params[, paint args]) -> how many displacements were scaled down
+# (core/quantize.py's form; the paint args come from core/colors.Paint.kernel_args)
+CompactKernel = Callable[..., int]
 
 
 def numba_available() -> bool:
@@ -56,18 +57,35 @@ def numba_compact_kernel() -> CompactKernel:
 # Below this many particles the numba kernels of a step run on one thread. On a machine whose
 # other core is busy (the simulator's own sender thread, a reader, other tenants) a parallel
 # region waits for its second thread to get a core: the cloud encode at 100k took a median
-# 6.9 ms on two threads against 0.8 ms on one, with one core kept busy. At 1M two threads pay
-# off on free cores (8.2 against 13 ms), and lose little when one is busy (14.9 against 12.5).
+# 6.9 ms on two threads against 0.8 ms on one, with one core kept busy.
 PARALLEL_FROM = 400_000
+# Cores left to the topics' sender threads and to readers on the same machine, from
+# PARALLEL_FROM particles on. At 1M particles on 2 cores, with a cloud reader in another
+# process: 29-30 Hz with the kernel on one thread, 26-28 Hz on two (the second thread took the
+# core the sender and the reader needed, and two threads streaming memory cost 35 ms of CPU a
+# step against 28 on one).
+SPARE_CORES = 1
 
 
-def kernel_threads(n: int) -> int:
-    """How many threads the numba kernels should use for ``n`` particles (at most numba's
-    configured count)."""
+def usable_cores() -> int:
+    """The cores this process may run on (its CPU affinity)."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except (AttributeError, OSError):
+        return os.cpu_count() or 1
+
+
+def kernel_threads(n: int, cores: Optional[int] = None) -> int:
+    """How many threads the numba kernels should use for ``n`` particles on ``cores`` cores
+    (default: :func:`usable_cores`): one below :data:`PARALLEL_FROM`, else all but
+    :data:`SPARE_CORES`, at least one and at most numba's configured count."""
     import numba
 
+    if n < PARALLEL_FROM:
+        return 1
     configured: int = numba.config.NUMBA_NUM_THREADS  # type: ignore[attr-defined]
-    return configured if n >= PARALLEL_FROM else 1
+    spare = (cores if cores is not None else usable_cores()) - SPARE_CORES
+    return max(1, min(configured, spare))
 
 
 def use_kernel_threads(n: int) -> None:

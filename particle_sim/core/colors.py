@@ -7,7 +7,7 @@ segments take float RGBA pairs from it (:func:`colors_from_rows`), the cloud a p
 ``0xFFRRGGBB`` per particle (:data:`PACKED_LUT`, :data:`PACKED_UNIFORM`).
 """
 
-from typing import Any, Optional, Tuple
+from typing import Any, NamedTuple, Optional, Tuple
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -115,14 +115,51 @@ def color_rows(mode: str, out: Optional[np.ndarray] = None, use_numba: bool = Fa
     n = len(given)
     if out is None or out.shape != (n,) or out.dtype != np.intp:
         out = np.empty(n, np.intp)
-    lo, hi = values.get('mass_range', (0.7, 1.3))
     none = np.zeros(0)
     kernel(_KERNEL_MODES[mode], none if age is None else np.asarray(age),
            none if life is None else np.asarray(life),
            np.zeros((0, 3)) if v is None else np.asarray(v), none if m is None else np.asarray(m),
-           np.float32(values.get('speed_scale', 8.0)), np.float32(lo),
-           np.float32(max(hi - lo, 1e-9)), np.float32(LUT_SIZE - 1), out)
+           *_ramp(values.get('speed_scale', 8.0), values.get('mass_range', (0.7, 1.3))), out)
     return out
+
+
+def _ramp(speed_scale: float,
+          mass_range: Tuple[float, float]) -> Tuple[np.float32, np.float32, np.float32,
+                                                    np.float32]:
+    """(speed scale, mass low, mass span, top row), float32, as the numba kernels take them."""
+    lo, hi = mass_range
+    return (np.float32(speed_scale), np.float32(lo), np.float32(max(hi - lo, 1e-9)),
+            np.float32(LUT_SIZE - 1))
+
+
+class Paint(NamedTuple):
+    """The packed colours a compact step writes (``ParticleSystem.step(paint=...)``):
+    ``rgb`` (N,) uint32, any stride (a cloud frame's field), for ``mode`` (COLOR_MODES)."""
+
+    rgb: np.ndarray
+    mode: str
+    speed_scale: float = 8.0  # [m/s] speed at the top of the ramp
+    mass_range: Tuple[float, float] = (0.7, 1.3)  # [kg] masses mapped onto the ramp
+
+    def packed(self, age: np.ndarray, life: np.ndarray, v: np.ndarray,
+               m: np.ndarray) -> np.ndarray:
+        """The packed colours (K,) uint32 of K particles (the numpy reference)."""
+        rows = color_rows(self.mode, age=age, life=life, v=v, m=m,
+                          speed_scale=self.speed_scale, mass_range=self.mass_range)
+        if rows is None:
+            return np.full(len(m), PACKED_UNIFORM, np.uint32)
+        return PACKED_LUT[np.clip(rows, 0, LUT_SIZE - 1)]
+
+    def kernel_args(self, born: np.ndarray, steps: int) -> Tuple[Any, ...]:
+        """The physics kernel's paint arguments (core/kernel_numba.py) for particles born at
+        ``born`` (N,) and the step count ``steps`` after the step."""
+        if self.mode not in COLOR_MODES:
+            raise ValueError(f"unknown color_mode '{self.mode}'; use one of "
+                             f"{', '.join(COLOR_MODES)}")
+        mode = _KERNEL_MODES.get(self.mode, -1)  # uniform: colors_numba.UNIFORM
+        return (self.rgb, mode, born, int(steps),
+                *_ramp(self.speed_scale, self.mass_range), PACKED_LUT,
+                np.uint32(PACKED_UNIFORM))
 
 
 _KERNEL_MODES = {'age': 0, 'speed': 1, 'mass': 2}  # colors_numba.AGE, SPEED, MASS

@@ -12,10 +12,11 @@ from typing import TYPE_CHECKING, Any, Tuple
 import numba
 import numpy as np
 
+from particle_sim.core.colors_numba import UNIFORM, row
 from particle_sim.core.limits import MAX_ACCEL, MAX_SPEED, MIN_R2, PUSH_OUT
 from particle_sim.core.quantize_numba import pack
 
-if TYPE_CHECKING:  # only for the annotation: the kernel imports only the limits and pack
+if TYPE_CHECKING:  # only for the annotation: the kernel imports only the limits, pack and row
     from particle_sim.core.sim_params import SimParams
 
 
@@ -126,8 +127,11 @@ def _kernel_compact(head: np.ndarray, disp: np.ndarray, inv_quantum: float, disp
                     flags: np.ndarray, dt: float, k1: float, k2: float, wind: np.ndarray,
                     att: np.ndarray, center: np.ndarray, far2: float, cap2: float, rest: float,
                     centers: np.ndarray, radii: np.ndarray, push_out: bool,
-                    continuous: bool) -> int:
+                    continuous: bool, rgb: np.ndarray, mode: int, born: np.ndarray,
+                    steps: int, scale: np.float32, lo: np.float32, span: np.float32,
+                    top: np.float32, lut: np.ndarray, uniform: np.uint32) -> int:
     clamped = 0
+    last = lut.shape[0] - 1
     for i in numba.prange(head.shape[0]):
         x0, y0, z0, x1, y1, z1 = _advance(i, x, v, m, life, flags, dt, k1, k2, wind, att,
                                           center, far2, cap2, rest, centers, radii, push_out,
@@ -135,6 +139,12 @@ def _kernel_compact(head: np.ndarray, disp: np.ndarray, inv_quantum: float, disp
         c = pack(i, head, disp, x0, y0, z0, x1, y1, z1, inv_quantum, disp_max)
         if not flags[i]:  # a particle respawning is placed again, and counted then
             clamped += c
+        if mode >= 0:  # the packed colour of the state after the step (respawns: again)
+            r = row(mode, steps - born[i], life[i], v[0, i], v[1, i], v[2, i], m[i], scale, lo,
+                    span, top)
+            rgb[i] = lut[min(max(r, 0), last)]
+        elif mode == UNIFORM:
+            rgb[i] = uniform
     return clamped
 
 
@@ -151,14 +161,22 @@ def step_kernel(seg: np.ndarray, x: np.ndarray, v: np.ndarray, m: np.ndarray, li
     _kernel(seg, x, v, m, life, flags, *_params(p))
 
 
+NO_PAINT = (np.zeros(0, np.uint32), -2, np.zeros(0, np.int64), 0, np.float32(1.0),
+            np.float32(0.0), np.float32(1.0), np.float32(1.0), np.zeros(1, np.uint32),
+            np.uint32(0))
+
+
 def step_kernel_compact(head: np.ndarray, disp: np.ndarray, inv_quantum: float,
                         disp_max: float, x: np.ndarray, v: np.ndarray, m: np.ndarray,
-                        life: np.ndarray, flags: np.ndarray, p: 'SimParams') -> int:
+                        life: np.ndarray, flags: np.ndarray, p: 'SimParams',
+                        paint: Tuple[Any, ...] = NO_PAINT) -> int:
     """One step in place that writes each segment in the compact form of core/quantize.py,
     float32 ``head`` (N, 3) [m] and int16 ``disp`` (N, 3) [quanta] (views of any strides,
     such as a cloud frame's fields), instead of (N, 2, 3) float64 segments: the same bytes as
-    :func:`step_kernel` followed by the cloud encode, in one pass (at 1M particles, 9.6 MB
-    less written and 48 MB less read per step). Returns how many displacements were scaled
-    down to fit, among the particles not flagged for respawn."""
+    :func:`step_kernel` followed by the cloud encode, in one pass (at 1M particles, 30 MB
+    less written and 48 MB less read per step). ``paint`` (core/colors.py's
+    ``kernel_paint``) also writes each packed colour of the new state in the same pass.
+    Returns how many displacements were scaled down to fit, among the particles not flagged
+    for respawn."""
     return int(_kernel_compact(head, disp, inv_quantum, disp_max, x, v, m, life, flags,
-                               *_params(p)))
+                               *_params(p), *paint))

@@ -32,6 +32,7 @@ from numpy.typing import ArrayLike
 from particle_sim.core import backend as backends
 from particle_sim.core.burst import burst_problem
 from particle_sim.core.collide import collide_continuous, collide_discrete, squared_distances
+from particle_sim.core.colors import Paint
 from particle_sim.core.forces import make_deriv
 from particle_sim.core.integrate import euler_step
 from particle_sim.core.limits import MAX_SPEED, MIN_MASS_FRACTION
@@ -70,6 +71,7 @@ class ParticleSystem:
         self.compact: Optional[Compact] = None  # what the last step wrote, if compact
         self.clamped = 0  # displacements the last compact step scaled down to fit
         self._stale = False  # segments older than ``compact`` (a compact numba step)
+        self.painted: Optional[Paint] = None  # the colours the last compact step wrote
         self._own: Optional[np.ndarray] = None  # see _own_segments
         self._alloc(0)
         self.set_backend(backend)
@@ -129,7 +131,7 @@ class ParticleSystem:
         keep = min(n, old)
         before = self._arrays()
         compact, stale = self.compact, self._stale
-        self.compact, self._stale = None, False  # the pair has the old size
+        self.compact, self._stale, self.painted = None, False, None  # the old size
         self._alloc(n)
         for new, prev in zip(self._arrays(), before):
             new[:keep] = prev[:keep]
@@ -159,6 +161,9 @@ class ParticleSystem:
             self.compact[0][idx] = head
             self.compact[1][idx] = disp
             self.clamped += clamped
+        if self.painted is not None:  # their new colours
+            self.painted.rgb[idx] = self.painted.packed(
+                np.broadcast_to(age, idx.shape), life, v, m)
         self._v[:, idx] = v.T
         self.m[idx] = m
         self.life[idx] = life
@@ -187,7 +192,7 @@ class ParticleSystem:
             self._x[:] = xs.T
             self.segments[:, 0] = xs
             self.segments[:, 1] = xs
-            self.compact, self._stale = None, False  # the segments are whole again
+            self.compact, self._stale, self.painted = None, False, None  # whole again
         if v is not None:
             self._v[:] = np.broadcast_to(np.asarray(v, dtype=np.float64), (self.count, 3)).T
         if m is not None:
@@ -204,8 +209,8 @@ class ParticleSystem:
             x = np.broadcast_to(self.params.emitter, (k, 3))
             self._place(idx, x, v, m, life, 0)
 
-    def step(self, out: Optional[np.ndarray] = None,
-             compact: Optional[Compact] = None) -> None:
+    def step(self, out: Optional[np.ndarray] = None, compact: Optional[Compact] = None,
+             paint: Optional[Paint] = None) -> None:
         """Advance one step of ``params.dt``: integrate, collide, respawn.
 
         ``out`` (N, 2, 3) float64, C-contiguous, becomes ``segments`` and receives this step's
@@ -213,19 +218,22 @@ class ParticleSystem:
         message about to be published. ``compact`` (head (N, 3) float32, disp (N, 3) int16,
         views of any strides, such as a cloud frame's fields) receives them in the compact form
         instead (see the class docstring); ``clamped`` counts the displacements scaled down.
+        With ``compact``, ``paint`` also writes the packed colour of each particle's new state
+        into ``paint.rgb`` (then ``painted``), in the same pass with the numba backend.
         """
         if out is None and compact is not None and self._compact_kernel is None:
             out = self._own_segments()  # numpy steps into segments, then encodes them
         if out is not None:
             self._check_out(out)
             self.segments = out
-        self.compact, self._stale, self.clamped = None, False, 0
+        self.compact, self._stale, self.clamped, self.painted = None, False, 0, None
         if compact is not None and self._compact_kernel is not None:
             # counts the displacements of the particles that stay (respawns are placed below)
+            args = () if paint is None else (paint.kernel_args(self.born, self.steps + 1),)
             self.clamped = self._compact_kernel(
                 compact[0], compact[1], INV_QUANTUM, float(DISP_MAX), self._x, self._v,
-                self.m, self.life, self.respawned, self.params)
-            self.compact, self._stale = compact, True
+                self.m, self.life, self.respawned, self.params, *args)
+            self.compact, self._stale, self.painted = compact, True, paint
         elif self._kernel is not None:
             self._kernel(self.segments, self._x, self._v, self.m, self.life, self.respawned,
                          self.params)
@@ -236,6 +244,9 @@ class ParticleSystem:
         if compact is not None and not self._stale:  # numpy: encoded from the segments
             self.clamped = quantize(self.segments, compact[0], compact[1])[2]
             self.compact = compact
+            if paint is not None:
+                paint.rgb[...] = paint.packed(self.age, self.life, self.v, self.m)
+                self.painted = paint
 
     def _own_segments(self) -> np.ndarray:
         """The system's own (N, 2, 3) buffer, for numpy steps that only a compact pair takes
@@ -271,7 +282,7 @@ class ParticleSystem:
         elif out is not self.segments:
             np.copyto(out, self.segments)
             self.segments = out
-        self.compact, self._stale = None, False
+        self.compact, self._stale, self.painted = None, False, None
 
     def reset(self, seed: int) -> None:
         """Start again: every particle respawns at the emitter, from a generator seeded anew.

@@ -4,8 +4,8 @@ filled. No ROS imports: the node hands in the pipes and the subscriber counts.
 - :class:`SegmentsOutput`: ``particles/segments``, a LINE_LIST MarkerArray (80 B a particle);
   the kernel steps straight into the frame's points, then the colours are gathered in.
 - :class:`CloudOutput`: ``particles/cloud``, a PointCloud2 (22 B a particle). When nobody
-  takes the segments the kernel steps straight into the frame's heads and displacements
-  (``ParticleSystem.step(compact=...)``) and only the packed colours are added; otherwise the
+  takes the segments the kernel steps straight into the frame's heads, displacements and
+  packed colours (``ParticleSystem.step(compact=..., paint=...)``); otherwise the
   frame is filled from the step's segments by :func:`~particle_sim.core.quantize.encode_points`
   (one pass: heads, displacements, packed colours).
 
@@ -61,6 +61,10 @@ class Output:
     def layout(self, n: int, live: dict) -> Tuple[Any, ...]:
         raise NotImplementedError
 
+    def needs_rows(self, frame: Any, system: Any) -> bool:
+        """Whether :meth:`fill` reads the step's colour ramp rows."""
+        return True
+
     def fill(self, frame: Any, system: Any, rows: Optional[np.ndarray],
              stamp: Tuple[int, int]) -> None:
         raise NotImplementedError
@@ -93,8 +97,9 @@ class CloudOutput(Output):
         frame.set_stamp(*stamp)
         use_numba = system.backend == 'numba'
         if system.compact is not None and system.compact[0] is frame.head:
-            self.clamped += system.clamped  # the step wrote the points: only the colours
-            paint_points(frame.rgb, rows, PACKED_LUT, PACKED_UNIFORM, use_numba)
+            self.clamped += system.clamped  # the step wrote the points (and maybe colours)
+            if not self._painted(frame, system):
+                paint_points(frame.rgb, rows, PACKED_LUT, PACKED_UNIFORM, use_numba)
             return
         self.clamped += encode_points(system.segments, frame.head, frame.disp, frame.rgb, rows,
                                       PACKED_LUT, PACKED_UNIFORM, use_numba)
@@ -103,3 +108,11 @@ class CloudOutput(Output):
     def compact(frame: Any) -> Tuple[np.ndarray, np.ndarray]:
         """Where a step writes straight into ``frame``: its (head, disp) fields."""
         return frame.head, frame.disp
+
+    @staticmethod
+    def _painted(frame: Any, system: Any) -> bool:
+        return system.painted is not None and system.painted.rgb is frame.rgb
+
+    def needs_rows(self, frame: Any, system: Any) -> bool:
+        """False when the step already wrote this frame's colours."""
+        return not self._painted(frame, system)

@@ -34,7 +34,7 @@ from typing import Any, Callable, Dict, Optional, Sequence, Tuple
 import numpy as np
 
 from particle_sim.core.backend import use_kernel_threads
-from particle_sim.core.colors import color_rows
+from particle_sim.core.colors import Paint, color_rows
 from particle_sim.core.system import ParticleSystem
 from particle_sim.simulation import stats
 from particle_sim.simulation.inputs import Inputs
@@ -47,6 +47,11 @@ from particle_sim.wire.scene_markers import scene_markers
 SPEED_SCALE = 8.0  # [m/s] speed shown at the top of the colour ramp
 PAUSED_REPUBLISH = 0.5  # [s] while paused, the last frame goes out this often
 STOPPING = 'the simulator is shutting down'
+
+
+def _mass_range(p: Any) -> Tuple[float, float]:
+    """The masses [kg] the colour ramp spans: those of new particles."""
+    return p.mass_mean - p.mass_spread, p.mass_mean + p.mass_spread
 
 
 def _xyz(v: Any) -> str:
@@ -163,15 +168,16 @@ class Stepper:
         frames = self._acquire(ps.count, v)  # only topics with subscribers; never waits
         seg_frame = frames.get(self._segments) if self._segments is not None else None
         cloud_frame = frames.get(self._cloud) if self._cloud is not None else None
-        # where a step writes when only the cloud is watched: its frame's points
-        compact = (self._cloud.compact(cloud_frame)
-                   if self._cloud is not None and cloud_frame is not None else None)
+        compact, paint = None, None  # where a step writes when only the cloud takes it
+        if self._cloud is not None and cloud_frame is not None:
+            compact = self._cloud.compact(cloud_frame)
+            paint = Paint(cloud_frame.rgb, v['color_mode'], SPEED_SCALE, _mass_range(ps.params))
         tw = time.perf_counter()
         message = ''
         try:
             target = seg_frame.points if seg_frame is not None else None
             if stepping and target is None and compact is not None:
-                ps.step(compact=compact)  # straight into the cloud frame
+                ps.step(compact=compact, paint=paint)  # straight into the cloud frame
             elif stepping and target is not None:
                 ps.step(out=target)  # straight into the segments frame
             elif stepping:  # nobody takes this step: the smallest form, into a scratch pair
@@ -269,15 +275,15 @@ class Stepper:
         if not frames:
             return
         ps = self.system
-        p = ps.params
+        rows = None
         try:
-            if color_mode == 'age':
-                self._age = ps.age_into(self._age)
-            rows = self._rows = color_rows(
-                color_mode, out=self._rows, use_numba=ps.backend == 'numba',
-                age=self._age if color_mode == 'age' else None, life=ps.life, v=ps.v, m=ps.m,
-                speed_scale=SPEED_SCALE,
-                mass_range=(p.mass_mean - p.mass_spread, p.mass_mean + p.mass_spread))
+            if any(out.needs_rows(frame, ps) for out, frame in frames.items()):
+                if color_mode == 'age':
+                    self._age = ps.age_into(self._age)
+                rows = self._rows = color_rows(
+                    color_mode, out=self._rows, use_numba=ps.backend == 'numba',
+                    age=self._age if color_mode == 'age' else None, life=ps.life, v=ps.v,
+                    m=ps.m, speed_scale=SPEED_SCALE, mass_range=_mass_range(ps.params))
         except Exception as e:  # noqa: BLE001 - counted for every topic waiting for it
             for out, frame in frames.items():
                 out.pipe.release(frame)

@@ -32,9 +32,10 @@ def data(frame):
     return frame.buffer[frame.data_offset:frame.data_offset + 22 * N].tobytes()
 
 
-def encoded(ps, frame):
-    """The cloud encode of ``ps``'s segments into ``frame`` (age colours)."""
-    rows = colors.color_rows('age', age=ps.age, life=ps.life, v=ps.v, m=ps.m)
+def encoded(ps, frame, mode='age'):
+    """The cloud encode of ``ps``'s segments into ``frame`` (``mode`` colours)."""
+    rows = colors.color_rows(mode, age=ps.age, life=ps.life, v=ps.v, m=ps.m,
+                             speed_scale=8.0, mass_range=(0.7, 1.3))
     return quantize.encode_points(ps.segments, frame.head, frame.disp, frame.rgb, rows,
                                   colors.PACKED_LUT, colors.PACKED_UNIFORM)
 
@@ -45,16 +46,26 @@ def painted(ps, frame):
     return ps.clamped
 
 
+@pytest.mark.parametrize('mode', colors.COLOR_MODES + ('painted apart',))
 @pytest.mark.parametrize('backend', BACKENDS)
-def test_compact_steps_give_the_encoded_bytes_and_the_same_state(backend):
+def test_compact_steps_give_the_encoded_bytes_and_the_same_state(backend, mode):
+    """The points and, with ``paint``, the colours a compact step writes are the bytes of a
+    full step and the encoder, in every colour mode ('painted apart': age colours added after
+    the step)."""
     full, compact = pair(backend)
     a, b = CloudFrame(N), CloudFrame(N)
     respawned = clamped = 0
     for step in range(30):
         full.step()
-        compact.step(compact=(b.head, b.disp))
+        if mode == 'painted apart':
+            compact.step(compact=(b.head, b.disp))
+            got_a, got_b = encoded(full, a), painted(compact, b)
+        else:
+            compact.step(compact=(b.head, b.disp),
+                         paint=colors.Paint(b.rgb, mode, 8.0, (0.7, 1.3)))
+            assert compact.painted is not None and compact.painted.rgb is b.rgb
+            got_a, got_b = encoded(full, a, mode), compact.clamped
         assert compact.compact is not None and compact.compact[0] is b.head
-        got_a, got_b = encoded(full, a), painted(compact, b)
         assert got_a == got_b, f'step {step}: clamped counts differ'
         assert data(a) == data(b), f'step {step}: the cloud bytes differ'
         np.testing.assert_array_equal(compact.x, full.x)
@@ -89,12 +100,11 @@ def test_a_burst_after_a_compact_step_reaches_the_cloud_points(backend):
     full, compact = pair(backend)
     a, b = CloudFrame(N), CloudFrame(N)
     full.step()
-    compact.step(compact=(b.head, b.disp))
+    compact.step(compact=(b.head, b.disp), paint=colors.Paint(b.rgb, 'speed'))
     for ps in (full, compact):
         ps.burst(200, [0.0, 0.0, 3.0], [0.0, 0.0, 3.0], 1.5)
-    encoded(full, a)
-    painted(compact, b)
-    assert data(a) == data(b)
+    encoded(full, a, 'speed')
+    assert data(a) == data(b)  # the burst's points and colours reached the frame
     hit = np.all(b.head == np.float32([0.0, 0.0, 3.0]), axis=1)
     assert hit.sum() >= 200 and not b.disp[hit].any()
 

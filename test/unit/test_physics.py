@@ -328,7 +328,7 @@ def test_bad_params_are_refused():
 
 
 @pytest.mark.skipif(not numba_available(), reason='numba is not installed')
-def test_small_systems_step_on_one_kernel_thread_in_the_calling_thread_only():
+def test_kernel_threads_leave_a_core_and_are_set_in_the_calling_thread_only():
     import threading
 
     import numba
@@ -336,7 +336,12 @@ def test_small_systems_step_on_one_kernel_thread_in_the_calling_thread_only():
     from particle_sim.core.backend import PARALLEL_FROM, kernel_threads, use_kernel_threads
 
     full = numba.config.NUMBA_NUM_THREADS
-    assert kernel_threads(PARALLEL_FROM - 1) == 1 and kernel_threads(PARALLEL_FROM) == full
+    assert kernel_threads(PARALLEL_FROM - 1, cores=64) == 1
+    # big systems: every core but one, which the senders and readers get
+    assert kernel_threads(PARALLEL_FROM, cores=2) == 1
+    assert kernel_threads(PARALLEL_FROM, cores=1) == 1
+    assert kernel_threads(PARALLEL_FROM, cores=8) == min(full, 7)
+    big = kernel_threads(2 * PARALLEL_FROM)
     seen = {}
 
     def stepper():
@@ -348,5 +353,5 @@ def test_small_systems_step_on_one_kernel_thread_in_the_calling_thread_only():
     t = threading.Thread(target=stepper)
     t.start()
     t.join()
-    assert seen == {'small': 1, 'big': full}
+    assert seen == {'small': 1, 'big': big}
     assert numba.get_num_threads() == full  # this thread keeps its own count

@@ -129,10 +129,11 @@ def test_no_encode_happens_for_a_topic_nobody_subscribes(rig, monkeypatch):
     assert calls['cloud'] == calls['paint'] == 0 and acquired['cloud'] == 0
     assert calls['colors'] > 0
 
-    rig.subs.update(segments=0, cloud=1)  # cloud only: the step writes the cloud's points
-    n, encoded = rig.count('segments'), calls['cloud']
+    rig.subs.update(segments=0, cloud=1)  # cloud only: the step writes points and colours
+    n, before = rig.count('segments'), dict(calls)
     wait_for(lambda: rig.count('cloud') >= 10, 10, what='cloud frames')
-    assert calls['paint'] >= 10 and calls['cloud'] <= encoded + 1  # no encode from segments
+    # no encode from segments, no colour rows, no separate paint (one step may straddle)
+    assert all(calls[k] <= before[k] + 1 for k in calls), (before, calls)
     seg_calls = acquired['segments']
     wait_for(lambda: rig.count('cloud') >= 20, 10, what='more cloud frames')
     assert acquired['segments'] == seg_calls and rig.count('segments') <= n + 1
