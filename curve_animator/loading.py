@@ -12,11 +12,12 @@ import os
 import threading
 import time
 from dataclasses import dataclass
-from typing import Any, Callable, Dict, List, Optional, Tuple
+from typing import Any, Callable, Deque, Dict, List, Optional, Tuple
 
 import numpy as np
 
 from curve_animator import bezier, curve_file, markers
+from particle_sim.transport.worker import Worker
 
 
 def file_key(path: str) -> Optional[Tuple[int, int, int]]:
@@ -75,6 +76,15 @@ class Job:
     error: Optional[curve_file.CurveFileError] = None
 
 
+def newest_set(queue: Deque[Job], job: Job) -> List[Job]:
+    """The loader's policy: a ``set`` drops every ``set`` not yet started; polls all stay."""
+    dropped = [j for j in queue if j.kind == 'set'] if job.kind == 'set' else []
+    for j in dropped:
+        queue.remove(j)
+    queue.append(job)
+    return dropped
+
+
 class Loader:
     """One background thread that loads curve files; ``notify()`` is called when one is done.
 
@@ -84,60 +94,44 @@ class Loader:
 
     def __init__(self, notify: Callable[[], None], load_fn: Callable[[str], Loaded] = load):
         self.notify, self.load_fn = notify, load_fn
-        self._cv = threading.Condition()
-        self._todo: List[Job] = []
+        self._lock = threading.Lock()  # the token and the done jobs
         self._done: List[Job] = []
         self._token = 0
-        self._stop = False
-        self.busy = False
-        self._thread = threading.Thread(target=self._run, name='curve-loader', daemon=True)
-        self._thread.start()
+        self._worker: Worker[Job] = Worker(self._run, 'curve-loader', admit=newest_set)
 
     def submit(self, kind: str, path: str, value: str = '', key: Any = None) -> int:
-        with self._cv:
+        with self._lock:  # tokens reach the queue in their order
             self._token += 1
-            if kind == 'set':
-                self._todo = [j for j in self._todo if j.kind != 'set']
-            self._todo.append(Job(self._token, kind, path, value, key))
-            self._cv.notify()
+            self._worker.submit(Job(self._token, kind, path, value, key))
             return self._token
 
     def take(self) -> List[Job]:
-        with self._cv:
+        with self._lock:
             done, self._done = self._done, []
         return done
 
     @property
     def latest(self) -> int:
         """The token of the newest request."""
-        with self._cv:
+        with self._lock:
             return self._token
 
     def pending(self) -> bool:
-        with self._cv:
-            return bool(self._todo) or self.busy
+        """True while a load is queued or running."""
+        return self._worker.pending()
 
     def stop(self) -> None:
-        with self._cv:
-            self._stop = True
-            self._cv.notify()
-        self._thread.join(2.0)
+        self._worker.stop(2.0)
 
-    def _run(self) -> None:
-        while True:
-            with self._cv:
-                self._cv.wait_for(lambda: self._todo or self._stop)
-                if self._stop:
-                    return
-                job = self._todo.pop(0)
-                self.busy = True
+    def _run(self, jobs: List[Job]) -> None:
+        """Worker thread: load one job's file; the outcome, good or bad, is in the job."""
+        for job in jobs:
             try:
                 job.result = self.load_fn(job.path)
             except curve_file.CurveFileError as e:
                 job.error = e
             except Exception as e:  # noqa: BLE001 - any failure is reported as the file's
                 job.error = curve_file.CurveFileError(job.path, 0, f'cannot load: {e!r}')
-            with self._cv:
-                self.busy = False
+            with self._lock:
                 self._done.append(job)
             self.notify()

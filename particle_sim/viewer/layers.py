@@ -23,9 +23,9 @@ second at worst; building the draw list of a capped layer takes under 50 ms.
 """
 
 import threading
-from collections import deque
 from typing import Callable, Deque, Dict, List, Optional, Tuple
 
+from particle_sim.transport.worker import Worker
 from particle_sim.viewer.render.geometry import (
     ARROW,
     CUBE,
@@ -51,6 +51,8 @@ MAX_PENDING = 16  # messages waiting for the worker; beyond, the oldest is dropp
 
 LAYERS = ('scene', 'constraints')
 
+Message = Tuple[str, str, object]  # (layer, topic, raw CDR bytes)
+
 
 def cost(markers) -> Tuple[int, int]:
     """(mesh instances, line vertices) that drawing ``markers`` takes."""
@@ -68,6 +70,14 @@ def cost(markers) -> Tuple[int, int]:
         elif t == LINE_STRIP:
             lines += 2 * n
     return inst, lines
+
+
+def capped(queue: Deque[Message], message: Message) -> List[Message]:
+    """The layers' policy: every message is built in arrival order, but at most
+    :data:`MAX_PENDING` wait; beyond, the oldest is dropped unread."""
+    dropped = [queue.popleft()] if len(queue) >= MAX_PENDING else []
+    queue.append(message)
+    return dropped
 
 
 def _marker_count(buf) -> Optional[int]:
@@ -92,13 +102,11 @@ class Layers:
         self.decode = decode
         self.threaded = threaded
         self._stores = {name: MarkerStore() for name in LAYERS}
-        self._cv = threading.Condition()
-        self._queue: Deque[Tuple[str, str, object]] = deque()
+        self._lock = threading.Lock()  # the draw lists built and their count
         self._built: Dict[str, DrawList] = {}
-        self._busy = False
-        self._stop = False
         self.built = 0  # draw lists built since start
-        self._thread: Optional[threading.Thread] = None
+        self._worker: Worker[Message] = Worker(self._run, 'viewer-layers', admit=capped,
+                                               batch=None)
 
     # --- ROS thread -------------------------------------------------------------------------
     def submit(self, layer: str, topic: str, buf) -> None:
@@ -116,60 +124,34 @@ class Layers:
         if not self.threaded:
             self._process(layer, topic, buf)
             return
-        dropped = None
-        with self._cv:
-            if len(self._queue) >= MAX_PENDING:
-                dropped = self._queue.popleft()
-            self._queue.append((layer, topic, buf))
-            if self._thread is None:
-                self._thread = threading.Thread(target=self._run, name='viewer-layers',
-                                                daemon=True)
-                self._thread.start()
-            self._cv.notify()
-        if dropped is not None:
-            self.rejections.reject(dropped[1], f'dropped a MarkerArray unread: more than '
+        for _, dropped, _ in self._worker.submit((layer, topic, buf)):
+            self.rejections.reject(dropped, f'dropped a MarkerArray unread: more than '
                                    f'{MAX_PENDING} were waiting to be built')
 
     # --- render thread ----------------------------------------------------------------------
     def take(self) -> Dict[str, DrawList]:
         """{layer: DrawList} built since the last call."""
-        with self._cv:
+        with self._lock:
             built, self._built = self._built, {}
         return built
 
     def wait_idle(self, timeout: float = 10.0) -> bool:
         """Block until every queued message is built (tests); False on timeout."""
-        with self._cv:
-            return self._cv.wait_for(lambda: not self._queue and not self._busy, timeout)
+        return self._worker.wait_idle(timeout)
 
     def stop(self) -> None:
-        with self._cv:
-            self._stop = True
-            self._cv.notify_all()
-        if self._thread is not None:
-            self._thread.join(2.0)
+        self._worker.stop(2.0)
 
     # --- worker -----------------------------------------------------------------------------
-    def _run(self) -> None:
-        while True:
-            with self._cv:
-                self._cv.wait_for(lambda: self._queue or self._stop)
-                if self._stop:
-                    return
-                todo: List[Tuple[str, str, object]] = list(self._queue)
-                self._queue.clear()
-                self._busy = True
+    def _run(self, todo: List[Message]) -> None:
+        """Worker thread: every message queued, in arrival order; a failure is reported per
+        layer and the next message is built."""
+        for layer, topic, buf in todo:
             try:
-                for layer, topic, buf in todo:
-                    try:
-                        self._process(layer, topic, buf)
-                        self.failures.ok('building ' + layer)
-                    except Exception as e:  # noqa: BLE001 - report once, go on with the next
-                        self.failures.failed('building ' + layer, repr(e))
-            finally:
-                with self._cv:
-                    self._busy = False
-                    self._cv.notify_all()
+                self._process(layer, topic, buf)
+                self.failures.ok('building ' + layer)
+            except Exception as e:  # noqa: BLE001 - report once, go on with the next
+                self.failures.failed('building ' + layer, repr(e))
 
     def _process(self, layer: str, topic: str, buf) -> None:
         try:
@@ -197,6 +179,6 @@ class Layers:
             self.rejections.reject(topic, f'rejected markers: {e}')
             return
         store.markers = trial.markers
-        with self._cv:
+        with self._lock:
             self._built[layer] = dl
             self.built += 1
