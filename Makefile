@@ -9,7 +9,7 @@ endif
 VENV    := $(if $(filter jazzy,$(ROS_DISTRO)),.venv,.venv-$(ROS_DISTRO))
 BIN     := $(VENV)/bin
 STAMP   := $(VENV)/.installed
-APT_PKGS := libegl1 libgl1-mesa-dri libopengl0 xvfb xauth iproute2
+APT_PKGS := libegl1 libgl1-mesa-dri libopengl0 xvfb xauth iproute2 iptables
 DURATION ?= 10
 SOAK_DURATION ?= 600
 # The nodes and tests read it (particle_sim/transport/distro.py), so it must match the venv.
@@ -35,7 +35,7 @@ $(STAMP): $(REQS) requirements-pip.txt requirements-workspace.txt requirements-d
 	$(BIN)/pip install -q -e .
 	touch $(STAMP)
 
-# Headless GL, Xvfb for the window test and iproute2 for the multi-host test.
+# Headless GL, Xvfb for the window test, iproute2 and iptables for the multi-host test.
 system-deps:
 	@missing=$$(for p in $(APT_PKGS); do dpkg -s $$p >/dev/null 2>&1 || echo $$p; done); \
 	if [ -z "$$missing" ]; then exit 0; fi; \

@@ -45,4 +45,22 @@
   <data_reader profile_name="particle_sim_reader" is_default_profile="true">
     <historyMemoryPolicy>PREALLOCATED_WITH_REALLOC</historyMemoryPolicy>
   </data_reader>
+  <!-- Every service's reply writer (rmw_fastrtps reads the profile named "service"). Before it
+       answers, a service waits up to max_blocking_time for the client's reply reader to be
+       discovered, then drops the answer (rclpy: "failed to send response (timeout)") and the
+       client, `ros2 param set` too, waits forever. Fast DDS's default is 100 ms; a reader
+       announcement that is lost, or read late on a busy machine, is repaired about 1 s later
+       (test_multihost.py drops one: the answer comes after 1 s). The wait ends as soon as the
+       reader is matched and holds the node's Python threads meanwhile (rclpy keeps the GIL). -->
+  <data_writer profile_name="service">
+    <qos>
+      <reliability>
+        <max_blocking_time>
+          <sec>3</sec>
+          <nanosec>0</nanosec>
+        </max_blocking_time>
+      </reliability>
+    </qos>
+    <historyMemoryPolicy>PREALLOCATED_WITH_REALLOC</historyMemoryPolicy>
+  </data_writer>
 </profiles>

@@ -9,10 +9,16 @@ counter is checked to prove it. Discovery is multicast (``ROS_AUTOMATIC_DISCOVER
 224.0.0.0/4 route on the veth) in a private ``ROS_DOMAIN_ID``; every process uses the package's
 Fast DDS profile. The namespaces are torn down by a finalizer, and leftovers of a crashed run
 are removed by name first.
+
+Each node also answers a `ros2 param set` from the other host whose reply reader it learns of
+about a second after the request (iptables drops the reader's first announcement): the
+package's profiles let a service wait 3 s for the reader, where Fast DDS's 100 ms drops the
+answer and leaves the client waiting forever.
 """
 
 import json
 import os
+import shutil
 import signal
 import subprocess
 import sys
@@ -218,3 +224,35 @@ def test_viewer_on_b_draws_live_frames(run):
     a, b = load(files[-2]), load(files[-1])
     assert not has_no_data_caption(b), 'viewer on B says "no data"'
     assert changed_pixels(a, b) > 50, 'viewer on B shows a frozen picture'
+
+
+LATE_READER = [  # (server node, the host it runs on, a parameter of it, a new value)
+    ('viewer', 'B', 'point_size', 7.0),
+    ('simulator', 'A', 'line_width', 0.025),
+    ('curve_animator', 'A', 't_increment', 0.004),
+]
+
+
+@pytest.mark.parametrize('server, host, name, value', LATE_READER)
+def test_a_parameter_set_is_answered_when_the_reply_reader_is_announced_late(
+        run, server, host, name, value):
+    """One node per Fast DDS profile (reader, large, small) answers a client on the other host
+    whose reply reader's announcement was dropped once (test/fixtures/late_reader_client.py)."""
+    if shutil.which('iptables') is None:
+        pytest.skip('needs the `iptables` tool (apt install iptables)')
+    hosts = run['hosts']
+    argv = [sys.executable, os.path.join(FIXTURES, 'late_reader_client.py'), '--node', server,
+            '--name', name, '--value', json.dumps(value)]
+    if host == 'A':
+        argv = hosts.on_b_argv(*argv, '--dev', VETH_B)
+    else:
+        argv = ['ip', 'netns', 'exec', NS_A, *argv, '--dev', VETH_A]
+    res = subprocess.run(argv, env=hosts.env, capture_output=True, text=True, timeout=60)
+    lines = [ln for ln in res.stdout.splitlines() if ln.startswith('{')]
+    assert res.returncode == 0 and lines, res.stdout + res.stderr + hosts.logs()
+    out = json.loads(lines[-1])
+    print(f'\n{server}: reply {out["reply_s"]} s after the request, {out["dropped"]} '
+          'announcement(s) of the reader dropped')
+    assert out['dropped'] >= 1, out  # else the server knew the reader in time: no test
+    assert out['reply_s'] is not None, f'{server} dropped its answer' + hosts.logs()
+    assert out['successful'], out

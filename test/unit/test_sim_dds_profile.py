@@ -47,6 +47,20 @@ def test_remote_readers_get_a_receive_buffer_that_holds_a_burst_of_fragments(rol
 
 
 @pytest.mark.parametrize('role', sorted(PROFILES))
+def test_services_wait_seconds_not_100_ms_for_a_clients_reply_reader(role):
+    # rmw_fastrtps reads the data_writer profile "service" for every reply writer and waits
+    # up to its max_blocking_time for the client's reader (test_multihost.py proves it).
+    root = ET.parse(profile_path(role)).getroot()
+    (svc,) = [e for e in root.findall('f:data_writer', NS) if e.get('profile_name') == 'service']
+    assert svc.get('is_default_profile') is None  # the topics' writers keep their own profile
+    wait = svc.find('f:qos/f:reliability/f:max_blocking_time', NS)
+    seconds = int(wait.findtext('f:sec', namespaces=NS)) + \
+        1e-9 * int(wait.findtext('f:nanosec', namespaces=NS))
+    assert seconds == 3.0
+    assert svc.findtext('f:historyMemoryPolicy', namespaces=NS) == 'PREALLOCATED_WITH_REALLOC'
+
+
+@pytest.mark.parametrize('role', sorted(PROFILES))
 def test_every_profile_is_in_the_fast_dds_3_namespace(role):
     root = ET.parse(profile_path(role)).getroot()
     assert root.tag == f'{{{FASTDDS3_NS}}}profiles'
