@@ -254,9 +254,18 @@ def test_viewer_rejects_malformed_particles_and_keeps_drawing(ros, tmp_path, top
     def warnings():
         return [ln for ln in log_of(viewer).splitlines() if 'rejected a malformed' in ln]
 
-    # At least 3 s of them; longer on a loaded machine, until the viewer has decoded one (it
-    # decodes only the newest message each time its render loop takes a frame).
-    while time.monotonic() - start < 3.0 or (not warnings() and time.monotonic() - start < 20):
+    def judged_so_far():
+        """Bad messages judged, by the newest /diagnostics status received (0 before one)."""
+        values = {kv.key: kv.value for kv in client.diags[-1].values} if client.diags else {}
+        return int(values.get(f'rejected_frames[{topic}]', 0))
+
+    # At least 3 s of them, then on until the viewer has judged two. It decodes only the bytes
+    # that are newest when its render loop takes a frame, so while the simulator's frames
+    # keep coming most bad ones are superseded unread, and on a loaded machine the first two
+    # may take many seconds: a condition, with a deadline far beyond a quiet machine's 3 s.
+    deadline = start + 60
+    while time.monotonic() - start < 3.0 or (
+            (judged_so_far() < 2 or not warnings()) and time.monotonic() < deadline):
         rogue.publish(bad[sent % len(bad)])
         sent += 1
         ros.spin_for(0.01)
@@ -274,20 +283,23 @@ def test_viewer_rejects_malformed_particles_and_keeps_drawing(ros, tmp_path, top
     _, values = client.latest()
     judged = int(values[f'rejected_frames[{topic}]'])
     assert 2 <= judged <= sent and int(values['rejected_frames']) == judged, values
-    ros.spin_for(5.2)
 
     def counts_in_warnings():
         return [int(n) for n in re.findall(rf'\[(\d+) rejected on {topic} since start',
                                            log_of(viewer))]
 
-    end = time.monotonic() + 15
-    while time.monotonic() < end and len(counts_in_warnings()) < 2:
+    # The next warning, at most one per 5 s, says how many were rejected since start. (A slow
+    # machine's first loop may have logged two already: wait for one after the status.)
+    seen = len(counts_in_warnings())
+    end = time.monotonic() + 60
+    while time.monotonic() < end and len(counts_in_warnings()) <= seen:
         # Faster than the simulator's 30 Hz, as above: its frames supersede bytes not judged.
         for _ in range(10):
             rogue.publish(bad[0])
             ros.spin_for(0.01)
-    assert len(counts_in_warnings()) >= 2 and counts_in_warnings()[1] > judged, \
-        (judged, counts_in_warnings())
+    counts = counts_in_warnings()
+    assert len(counts) > seen and counts[-1] > judged and counts == sorted(counts), \
+        (judged, counts)
     # Good frames are still drawn afterwards.
     a, b = frames.wait(live, 2, 'live frames after the rogue messages')
     assert changed_pixels(a, b) > 20
