@@ -526,7 +526,8 @@ def test_recorder_records_only_the_expected_types(ros, tmp_path):
                      '/setpoints/emitter': 'geometry_msgs/msg/PointStamped',
                      '/setpoints/attractor': 'geometry_msgs/msg/PointStamped',
                      '/setpoints/mass': 'std_msgs/msg/Float64'}
-    assert len(msgs['/particles/segments']) > 10 and msgs['/scene/markers']
+    assert len(msgs['/particles/segments']) > 10 and msgs['/scene/markers'], (
+        {t: len(m) for t, m in msgs.items()}, values, ros.logs())
     for data in msgs['/particles/segments']:  # every one a real frame, no String among them
         frame = deserialize_message(data, MarkerArray)
         assert frame.markers[0].ns == 'segments' and len(frame.markers[0].points) == 1000
