@@ -33,6 +33,7 @@ $(STAMP): $(REQS) requirements-pip.txt requirements-workspace.txt requirements-d
 	$(BIN)/pip install -q --upgrade pip
 	$(BIN)/pip install -q -r $(REQS) -r requirements-dev.txt
 	$(BIN)/pip install -q -e .
+	$(BIN)/python -m particle_sim.simulation.warmup  # numba compiles its kernels once, here
 	touch $(STAMP)
 
 # Headless GL, Xvfb for the window test, iproute2 and iptables for the multi-host test.

@@ -40,6 +40,7 @@ from particle_sim.simulation import stats
 from particle_sim.simulation.inputs import Inputs
 from particle_sim.simulation.pacing import schedule
 from particle_sim.simulation.requests import Request, Requests
+from particle_sim.simulation.warmup import warm_up
 from particle_sim.wire.markers import encode_marker_array
 from particle_sim.wire.reports import Failures
 from particle_sim.wire.scene_markers import scene_markers
@@ -312,6 +313,11 @@ class Stepper:
 
     def _run(self) -> None:
         """Fixed-rate loop on the steady clock, with bounded catch-up (see pacing.py)."""
+        if self.system.backend == 'numba':
+            try:
+                warm_up()  # every kernel compiled before a subscriber waits for one
+            except Exception as e:  # noqa: BLE001 - the steps compile what they need anyway
+                self.failures.failed('compiling the kernels', repr(e))
         next_t = time.monotonic()
         wake = self.requests.wake
         while not self._stop.is_set():
