@@ -12,6 +12,8 @@ from typing import Any, NamedTuple, Optional, Tuple
 import numpy as np
 from numpy.typing import ArrayLike
 
+from particle_sim.core.quantize import paint_points
+
 COLOR_MODES = ('age', 'speed', 'mass', 'uniform')
 
 # Fire ramp from 0 (new, fast or light) to 1 (old, slow or heavy): white-yellow to deep red.
@@ -146,9 +148,9 @@ class Paint(NamedTuple):
         """The packed colours (K,) uint32 of K particles (the numpy reference)."""
         rows = color_rows(self.mode, age=age, life=life, v=v, m=m,
                           speed_scale=self.speed_scale, mass_range=self.mass_range)
-        if rows is None:
-            return np.full(len(m), PACKED_UNIFORM, np.uint32)
-        return PACKED_LUT[np.clip(rows, 0, LUT_SIZE - 1)]
+        out = np.empty(len(m), np.uint32)
+        paint_points(out, rows, PACKED_LUT, PACKED_UNIFORM, use_numba=False)
+        return out
 
     def kernel_args(self, born: np.ndarray, steps: int) -> Tuple[Any, ...]:
         """The physics kernel's paint arguments (core/kernel_numba.py) for particles born at
@@ -156,13 +158,14 @@ class Paint(NamedTuple):
         if self.mode not in COLOR_MODES:
             raise ValueError(f"unknown color_mode '{self.mode}'; use one of "
                              f"{', '.join(COLOR_MODES)}")
-        mode = _KERNEL_MODES.get(self.mode, -1)  # uniform: colors_numba.UNIFORM
+        mode = _KERNEL_MODES.get(self.mode, UNIFORM_MODE)
         return (self.rgb, mode, born, int(steps),
                 *_ramp(self.speed_scale, self.mass_range), PACKED_LUT,
                 np.uint32(PACKED_UNIFORM))
 
 
 _KERNEL_MODES = {'age': 0, 'speed': 1, 'mass': 2}  # colors_numba.AGE, SPEED, MASS
+UNIFORM_MODE = -1  # colors_numba.UNIFORM
 _ROWS: Any = None
 
 

@@ -15,6 +15,7 @@ import numpy as np
 
 AGE, SPEED, MASS = 0, 1, 2  # value modes (colors.COLOR_MODES without 'uniform')
 UNIFORM = -1  # no value: the uniform colour (for the physics kernel's paint)
+NO_COLOR = -2  # the physics kernel writes no colour
 
 
 @numba.njit(nogil=True, cache=True)

@@ -12,7 +12,7 @@ from typing import TYPE_CHECKING, Any, Tuple
 import numba
 import numpy as np
 
-from particle_sim.core.colors_numba import UNIFORM, row
+from particle_sim.core.colors_numba import NO_COLOR, UNIFORM, row
 from particle_sim.core.limits import MAX_ACCEL, MAX_SPEED, MIN_R2, PUSH_OUT
 from particle_sim.core.quantize_numba import pack
 
@@ -143,7 +143,7 @@ def _kernel_compact(head: np.ndarray, disp: np.ndarray, inv_quantum: float, disp
             r = row(mode, steps - born[i], life[i], v[0, i], v[1, i], v[2, i], m[i], scale, lo,
                     span, top)
             rgb[i] = lut[min(max(r, 0), last)]
-        elif mode == UNIFORM:
+        elif mode == UNIFORM:  # (NO_COLOR: the colours are not written)
             rgb[i] = uniform
     return clamped
 
@@ -161,7 +161,7 @@ def step_kernel(seg: np.ndarray, x: np.ndarray, v: np.ndarray, m: np.ndarray, li
     _kernel(seg, x, v, m, life, flags, *_params(p))
 
 
-NO_PAINT = (np.zeros(0, np.uint32), -2, np.zeros(0, np.int64), 0, np.float32(1.0),
+NO_PAINT = (np.zeros(0, np.uint32), NO_COLOR, np.zeros(0, np.int64), 0, np.float32(1.0),
             np.float32(0.0), np.float32(1.0), np.float32(1.0), np.zeros(1, np.uint32),
             np.uint32(0))
 
@@ -175,7 +175,7 @@ def step_kernel_compact(head: np.ndarray, disp: np.ndarray, inv_quantum: float,
     such as a cloud frame's fields), instead of (N, 2, 3) float64 segments: the same bytes as
     :func:`step_kernel` followed by the cloud encode, in one pass (at 1M particles, 30 MB
     less written and 48 MB less read per step). ``paint`` (core/colors.py's
-    ``kernel_paint``) also writes each packed colour of the new state in the same pass.
+    ``Paint.kernel_args``) also writes each packed colour of the new state in the same pass.
     Returns how many displacements were scaled down to fit, among the particles not flagged
     for respawn."""
     return int(_kernel_compact(head, disp, inv_quantum, disp_max, x, v, m, life, flags,

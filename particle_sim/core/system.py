@@ -131,7 +131,7 @@ class ParticleSystem:
         keep = min(n, old)
         before = self._arrays()
         compact, stale = self.compact, self._stale
-        self.compact, self._stale, self.painted = None, False, None  # the old size
+        self._forget_compact()  # the pair has the old size
         self._alloc(n)
         for new, prev in zip(self._arrays(), before):
             new[:keep] = prev[:keep]
@@ -192,7 +192,7 @@ class ParticleSystem:
             self._x[:] = xs.T
             self.segments[:, 0] = xs
             self.segments[:, 1] = xs
-            self.compact, self._stale, self.painted = None, False, None  # whole again
+            self._forget_compact()  # the segments are whole again
         if v is not None:
             self._v[:] = np.broadcast_to(np.asarray(v, dtype=np.float64), (self.count, 3)).T
         if m is not None:
@@ -226,7 +226,8 @@ class ParticleSystem:
         if out is not None:
             self._check_out(out)
             self.segments = out
-        self.compact, self._stale, self.clamped, self.painted = None, False, 0, None
+        self._forget_compact()
+        self.clamped = 0
         if compact is not None and self._compact_kernel is not None:
             # counts the displacements of the particles that stay (respawns are placed below)
             args = () if paint is None else (paint.kernel_args(self.born, self.steps + 1),)
@@ -282,6 +283,10 @@ class ParticleSystem:
         elif out is not self.segments:
             np.copyto(out, self.segments)
             self.segments = out
+        self._forget_compact()
+
+    def _forget_compact(self) -> None:
+        """From now on ``segments`` alone holds the last step (no compact pair, no colours)."""
         self.compact, self._stale, self.painted = None, False, None
 
     def reset(self, seed: int) -> None:
