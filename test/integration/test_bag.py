@@ -483,6 +483,12 @@ def test_recorder_records_only_the_expected_types(ros, tmp_path):
             'visualization_msgs/msg/MarkerArray' in types.get('/particles/segments', [])
 
     ros.spin_until(graph_has_everything, 30, 'foreign and real publishers in the graph')
+
+    def simulator_steps():  # (a fresh checkout's first simulator compiles its kernels first)
+        return any(s.name.startswith('/simulator') and
+                   int({kv.key: kv.value for kv in s.values}.get('steps_total', 0)) > 0
+                   for d in diags for s in d.status)
+    ros.spin_until(simulator_steps, 90, 'the simulator stepping')
     bag = str(tmp_path / 'typed')
     rec = ros.start('recorder', '--ros-args', '-p', f'output:={bag}',
                     '-p', f"topics:=[{','.join(TYPE_TOPICS)}]")
